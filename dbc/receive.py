@@ -16,7 +16,7 @@ from typing import cast
 import can
 from cantools.database.errors import DecodeError
 
-from .e2e import COUNTER_BYTE, COUNTER_MASK, CounterCheck
+from .e2e import COUNTER_BYTE, COUNTER_MASK, COUNTER_MODULO, CounterCheck
 from .errors import UnknownMessageError
 from .spec import MessageSpec, Network
 
@@ -39,6 +39,8 @@ class MessageStatus(enum.Enum):
     """Counter jumped beyond MaxDeltaCounter: data discarded, counter resynchronised."""
     OUT_OF_RANGE = "out of range"
     """Frame authentic and in sequence, but a signal decodes outside its DBC range."""
+
+    __hash__ = object.__hash__  # members are singletons; Enum's own hash is Python code
 
     @property
     def usable(self) -> bool:
@@ -172,31 +174,34 @@ class Receiver:
         if dlc != spec.length or len(data) != spec.length:
             return self._reject(state, MessageStatus.WRONG_DLC)
         e2e = spec.e2e
-        delta = 1
-        check = CounterCheck.OK
+        lost = 0  # frames the counter says were lost before this one
         if e2e is not None:
             if e2e.crc(data) != data[0]:
                 return self._reject(state, MessageStatus.WRONG_CRC)
             counter = data[COUNTER_BYTE] & COUNTER_MASK
-            if state.counter is not None and previous in _SYNCED:
-                check, delta = e2e.check_counter(counter, state.counter)
-                if check is CounterCheck.REPEATED:
-                    return self._reject(state, MessageStatus.REPEATED)
+            last = state.counter
             state.counter = counter
-            if check is CounterCheck.WRONG_SEQUENCE:
-                return self._reject(state, MessageStatus.WRONG_SEQUENCE)
+            if last is not None and previous in _SYNCED:
+                delta = (counter - last) % COUNTER_MODULO
+                if delta != 1:  # e2e.check_counter, inline for the common case
+                    check, delta = e2e.check_counter(counter, last)
+                    if check is CounterCheck.REPEATED:
+                        return self._reject(state, MessageStatus.REPEATED)
+                    if check is CounterCheck.WRONG_SEQUENCE:
+                        return self._reject(state, MessageStatus.WRONG_SEQUENCE)
+                    lost = delta - 1
         try:
-            values = cast("dict[str, float]", spec.cantools_message.decode(bytes(data), False))
+            values = cast("dict[str, float]", spec.cantools_message.decode(data, False))  # type: ignore[arg-type]
         except (DecodeError, ValueError):  # cannot happen at the right length; never propagate
             return self._reject(state, MessageStatus.WRONG_DLC)
-        for signal, low, high, named in spec.range_checks:
+        for signal, low, high, named in spec.decode_checks:
             value = values[signal]
             if (value < low or value > high) and value not in named:
                 return self._reject(state, MessageStatus.OUT_OF_RANGE)
         status = MessageStatus.OK
-        if check is CounterCheck.LOST:
+        if lost:
             status = MessageStatus.LOST_FRAMES
-            state.lost_frames += delta - 1
+            state.lost_frames += lost
         state.values = values
         state.timestamp = now
         state.status = status

@@ -50,6 +50,13 @@ class SignalSpec:
         return raw * self.scale + self.offset
 
     @property
+    def bits_within_limits(self) -> bool:
+        """True when every raw value the bits can hold decodes inside [minimum, maximum]."""
+        low, high = self.limits
+        ends = (self.to_physical(self.raw_min), self.to_physical(self.raw_max))
+        return low <= min(ends) and max(ends) <= high
+
+    @property
     def limits(self) -> tuple[float, float]:
         """[minimum, maximum] widened by 1e-6 resolution, for float rounding of raw * factor."""
         margin = abs(self.scale) * 1e-6
@@ -78,11 +85,19 @@ class MessageSpec:
         init=False, repr=False
     )
     """(signal, low, high, named values) per payload signal: the range checks of both sides."""
+    decode_checks: tuple[tuple[str, float, float, frozenset[float]], ...] = field(
+        init=False, repr=False
+    )
+    """The range checks a decoded frame can fail: those of signals whose bits can hold raw
+    values outside the physical range (the others always decode in range)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "payload_names", frozenset(s.name for s in self.signals))
         checks = tuple((s.name, *s.limits, s.named_physical) for s in self.signals)
         object.__setattr__(self, "range_checks", checks)
+        by_name = {s.name: s for s in self.signals}
+        can_fail = tuple(c for c in checks if not by_name[c[0]].bits_within_limits)
+        object.__setattr__(self, "decode_checks", can_fail)
 
     @property
     def default_timeout_s(self) -> float | None:

@@ -26,6 +26,7 @@ class Transmitter:
     def __init__(self, network: Network) -> None:
         self.network = network
         self._counters: dict[str, int] = {spec.name: 0 for spec in network.messages}
+        self._specs = {spec.name: spec for spec in network.messages}
 
     # -- counters ---------------------------------------------------------------------------
     def next_counter(self, name: str) -> int:
@@ -57,30 +58,31 @@ class Transmitter:
         Raises :class:`SignalRangeError` naming message, signal, value and range for a value
         outside the DBC limits, :class:`SignalError` for missing or unknown signals.
         """
-        spec = self.network.message(name)
+        spec = self._specs.get(name) or self.network.message(name)
         if values.keys() != spec.payload_names:
             raise _mismatch(spec, values)
         for signal, low, high, _named in spec.range_checks:
             value = values[signal]
-            if isinstance(value, str):
+            try:
+                if low <= value <= high:  # type: ignore[operator]  # also rejects NaN
+                    continue
+            except TypeError:  # a value-table name
                 sig = spec.signal(signal)
-                if value not in sig.choices:
-                    raise _bad_choice(spec, sig, value)
-            elif not low <= value <= high:  # also rejects NaN
-                sig = spec.signal(signal)
-                raise SignalRangeError(
-                    spec.name, sig.name, value, sig.minimum, sig.maximum, sig.unit
-                )
+                if isinstance(value, str) and value in sig.choices:
+                    continue
+                raise _bad_choice(spec, sig, str(value)) from None
+            sig = spec.signal(signal)
+            raise SignalRangeError(spec.name, sig.name, value, sig.minimum, sig.maximum, sig.unit)
         data = dict(values)
-        counter = 0
         if spec.e2e is not None:
             counter = self._counters[name]
             self._counters[name] = (counter + 1) % COUNTER_MODULO
             data[spec.counter_signal] = counter  # type: ignore[index]
             data[spec.crc_signal] = 0  # type: ignore[index]
-        payload = bytearray(spec.cantools_message.encode(data, strict=False))
-        if spec.e2e is not None:
+            payload = bytearray(spec.cantools_message.encode(data, strict=False))
             payload[0] = spec.e2e.crc(payload)
+        else:
+            payload = bytearray(spec.cantools_message.encode(data, strict=False))
         return can.Message(
             arbitration_id=spec.frame_id,
             data=payload,

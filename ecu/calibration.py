@@ -25,7 +25,9 @@ from dbc.paramfile import (
 
 CALIBRATION_DIR = Path(__file__).resolve().parent / "calibrations"
 
-EstimatorKind = Literal["kf", "ukf"]
+EstimatorKind = Literal["kf", "kf-filterpy", "ukf"]
+"""``kf``: linear Kalman filter in plain floats; ``kf-filterpy``: the same filter run by filterpy's
+``KalmanFilter`` (slower, identical estimates); ``ukf``: filterpy's UKF with saturating tires."""
 
 
 @dataclass(frozen=True)
@@ -58,7 +60,9 @@ class NominalVehicle:
 
 @dataclass(frozen=True)
 class Estimator:
-    kind: EstimatorKind = param(doc="linear Kalman filter or UKF with saturating tires")
+    kind: EstimatorKind = param(
+        doc="kf (plain floats), kf-filterpy (filterpy KalmanFilter) or ukf (saturating tires)"
+    )
     cornering_stiffness_scale: float = param(above_below(0.0, 2.0), "-", "model stiffness factor")
     process_noise_vy: float = param(positive, "(m/s)²/s", "Q per second, vy")
     process_noise_r: float = param(positive, "(rad/s)²/s", "Q per second, r")

@@ -5,15 +5,14 @@ braking."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from .calibration import Controller as ControllerCal
 from .gains import GainSchedule
 from .reference import Target
 
 
-@dataclass(frozen=True, slots=True)
-class Command:
+class Command(NamedTuple):
     mz: float
     """requested yaw moment, N·m (0 when not intervening)"""
     intervening: bool

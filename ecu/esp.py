@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from .allocation import ZERO4, Wheels, allocate, brake_yaw_moment, rate_limit
 from .calibration import Calibration
@@ -39,8 +39,7 @@ class EspState(enum.IntEnum):
     OFF = 5
 
 
-@dataclass(frozen=True, slots=True)
-class InputHealth:
+class InputHealth(NamedTuple):
     """How fresh one input message is: age of its last usable frame and its timeout, s."""
 
     age_s: float | None
@@ -52,8 +51,7 @@ class InputHealth:
         return self.age_s > self.timeout_s + TIME_SLACK_S
 
 
-@dataclass(frozen=True, slots=True)
-class EspInputs:
+class EspInputs(NamedTuple):
     """One cycle's inputs; a value is None when its message is not usable this cycle."""
 
     steering_wheel_deg: float | None
@@ -69,8 +67,7 @@ class EspInputs:
     hcu: InputHealth
 
 
-@dataclass(frozen=True, slots=True)
-class EspOutputs:
+class EspOutputs(NamedTuple):
     state: EspState
     warning_lamp: bool
     request_active: bool

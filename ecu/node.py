@@ -33,6 +33,9 @@ SYNC_MIN_GAP = 0.5
 SYNC_FALLBACK = 1.2
 """With ``sync_on``: without a sync frame, the next cycle runs this many periods later."""
 WHEELS = ("FL", "FR", "RL", "RR")
+_WHEEL_SPEEDS = tuple(f"WSS_Speed{w}" for w in WHEELS)
+_PRESSURES = tuple(f"HCU_Pressure{w}" for w in WHEELS)
+_INPUTS = ("SAS_SteeringAngle", "IMU_YawRateAccel", "WSS_WheelSpeeds", "HCU_BrakePressure")
 
 
 class EcuNode:
@@ -144,15 +147,7 @@ class EcuNode:
     def inputs(self, now: float) -> EspInputs:
         """This cycle's inputs: a message's signals only while its status is usable."""
         rx = self.rx
-        sas, imu, wss, hcu = (
-            rx[n]
-            for n in (
-                "SAS_SteeringAngle",
-                "IMU_YawRateAccel",
-                "WSS_WheelSpeeds",
-                "HCU_BrakePressure",
-            )
-        )
+        sas, imu, wss, hcu = (rx[n] for n in _INPUTS)
         swa = swa_rate = yaw = ay = ax = None
         if sas.usable and sas.values["SAS_Valid"] == 1:
             swa = sas.values["SAS_SteeringWheelAngle"]
@@ -166,13 +161,13 @@ class EcuNode:
         if wss.usable:
             v = wss.values
             wheels = tuple(
-                None if v[f"WSS_Speed{w}"] == bad else v[f"WSS_Speed{w}"]
-                for w, bad in zip(WHEELS, self._invalid_wheel, strict=True)
+                None if v[name] == bad else v[name]
+                for name, bad in zip(_WHEEL_SPEEDS, self._invalid_wheel, strict=True)
             )
         pressures = None
         if hcu.usable and hcu.values["HCU_Valid"] == 1:
             v = hcu.values
-            pressures = tuple(v[f"HCU_Pressure{w}"] for w in WHEELS)
+            pressures = (v[_PRESSURES[0]], v[_PRESSURES[1]], v[_PRESSURES[2]], v[_PRESSURES[3]])
         return EspInputs(
             steering_wheel_deg=swa,
             steering_wheel_rate_deg_s=swa_rate,
@@ -180,7 +175,7 @@ class EcuNode:
             lat_accel=ay,
             long_accel=ax,
             wheel_kph=wheels,  # type: ignore[arg-type]
-            pressures_bar=pressures,  # type: ignore[arg-type]
+            pressures_bar=pressures,
             sas=_health(sas, now),
             imu=_health(imu, now),
             wss=_health(wss, now),
@@ -195,7 +190,10 @@ class EcuNode:
             now,
             {
                 "BrkReq_Active": int(out.request_active),
-                **{f"BrkReq_Pressure{w}": p[i] for i, w in enumerate(WHEELS)},
+                "BrkReq_PressureFL": p[0],
+                "BrkReq_PressureFR": p[1],
+                "BrkReq_PressureRL": p[2],
+                "BrkReq_PressureRR": p[3],
             },
         )
         if self.cycles % 2 == 0:
@@ -282,9 +280,11 @@ def _health(state: MessageState, now: float) -> InputHealth:
 
 
 def _saturate(spec: MessageSpec, values: dict[str, float]) -> dict[str, float]:
-    """The ECU's own output saturation at the DBC range (explicit, before the strict encode)."""
-    out = {}
+    """The ECU's own output saturation at the DBC range, in place (before the strict encode)."""
     for sig in spec.signals:
         v = values[sig.name]
-        out[sig.name] = min(max(v, sig.minimum), sig.maximum)
-    return out
+        if v < sig.minimum:
+            values[sig.name] = sig.minimum
+        elif v > sig.maximum:
+            values[sig.name] = sig.maximum
+    return values

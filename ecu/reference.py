@@ -9,7 +9,7 @@ lag of a real car's yaw response as an error.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from .calibration import Reference as ReferenceCal
 from .model import Bicycle, discretise
@@ -51,8 +51,7 @@ class FrictionEstimate:
         return self.mu
 
 
-@dataclass(frozen=True, slots=True)
-class Target:
+class Target(NamedTuple):
     """What the controller tracks."""
 
     r_des: float

@@ -9,7 +9,7 @@ from typing import Any
 import can
 import numpy as np
 
-from dbc import Codec, MessageStatus
+from dbc import Codec, MessageStatus, Receiver
 
 _USABLE = (MessageStatus.OK, MessageStatus.LOST_FRAMES)
 
@@ -18,24 +18,43 @@ class Trace:
     """Listens to frames (``on_frame``) and keeps the accepted ones' values, per message.
 
     Its own codec receiver checks every frame, so its counts show what a listener on the bus
-    saw: frames per message, lost frames (counter gaps), E2E errors, unknown IDs.
+    saw: frames per message, lost frames (counter gaps), E2E errors, unknown IDs. Frames are
+    only queued while a run goes on (a closed loop should not pay for its recorder) and are
+    checked and decoded, in order, the first time anything is read.
     """
 
     def __init__(self, codec: Codec) -> None:
         self.codec = codec
-        self.rx = codec.receiver()
+        self._rx = codec.receiver()
         self._times: dict[str, list[float]] = {}
         self._values: dict[str, list[dict[str, float]]] = {}
+        self._pending: list[tuple[can.Message, float]] = []
         self.frames = 0
 
     def on_frame(self, msg: can.Message, now: float) -> None:
+        """Queue one frame received at ``now`` (decoded on the next read)."""
         self.frames += 1
-        status = self.rx.receive(msg, now)
-        if status in _USABLE:
-            spec = self.codec.network.by_frame_id(msg.arbitration_id)
-            assert spec is not None
-            self._times.setdefault(spec.name, []).append(now)
-            self._values.setdefault(spec.name, []).append(self.rx[spec.name].values)
+        self._pending.append((msg, now))
+
+    @property
+    def rx(self) -> Receiver:
+        """The trace's receiver, with every queued frame checked."""
+        self._decode_pending()
+        return self._rx
+
+    def _decode_pending(self) -> None:
+        if not self._pending:
+            return
+        pending, self._pending = self._pending, []
+        rx, by_id = self._rx, self.codec.network.by_frame_id
+        times, values = self._times, self._values
+        for msg, now in pending:
+            status = rx.receive(msg, now)
+            if status in _USABLE:
+                spec = by_id(msg.arbitration_id)
+                assert spec is not None
+                times.setdefault(spec.name, []).append(now)
+                values.setdefault(spec.name, []).append(rx[spec.name].values)
 
     def extend(self, frames: Iterable[can.Message]) -> None:
         """Add frames (for example read from a log) with their own timestamps."""
@@ -43,27 +62,31 @@ class Trace:
             self.on_frame(msg, msg.timestamp)
 
     def messages(self) -> list[str]:
+        self._decode_pending()
         return sorted(self._times)
 
     @property
     def start(self) -> float:
         """Time of the first accepted frame (0 before any)."""
+        self._decode_pending()
         firsts = [times[0] for times in self._times.values() if times]
         return min(firsts) if firsts else 0.0
 
     def times(self, message: str) -> np.ndarray:
+        self._decode_pending()
         return np.asarray(self._times.get(message, []), dtype=float)
 
     def signal(self, message: str, signal: str) -> tuple[np.ndarray, np.ndarray]:
         """(times, values) of one signal; empty arrays when nothing was accepted."""
         self.codec.network.message(message).cantools_message.get_signal_by_name(signal)
+        self._decode_pending()
         values = self._values.get(message, [])
         return self.times(message), np.asarray([v[signal] for v in values], dtype=float)
 
     def counts(self) -> dict[str, dict[str, int]]:
         """Per message: frames accepted, frames lost (counter gaps) and rejected."""
         out = {}
-        for state in self.rx:
+        for state in self.rx:  # decodes what is pending
             counts = state.counts
             accepted = counts[MessageStatus.OK] + counts[MessageStatus.LOST_FRAMES]
             rejected = sum(

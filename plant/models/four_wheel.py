@@ -17,7 +17,7 @@ drives forwards only: when the car comes to rest it stays there.
 from __future__ import annotations
 
 import math
-from math import atan2, cos, hypot, sin
+from math import atan, atan2, cos, hypot, sin
 from typing import NamedTuple
 
 from ..vehicle import GRAVITY, Vehicle
@@ -158,27 +158,63 @@ class FourWheel:
 
     # -- integration -----------------------------------------------------------------------
     def step(self, s: VehicleState, u: Inputs, dt: float) -> VehicleState:
-        """Advance by ``dt`` seconds (semi-implicit Euler; wheels linearly implicit)."""
-        rows, delta = self._evaluate(s, u)
+        """Advance by ``dt`` seconds (semi-implicit Euler; wheels linearly implicit).
+
+        The tire forces are :meth:`_evaluate`'s, computed in the same loop that sums them (one
+        pass, no intermediate rows: this runs 1000 times per simulated second).
+        """
+        vx, vy, r = s.vx, s.vy, s.r
+        delta = u.steer_rad
         cd, sd = cos(delta), sin(delta)
+        mus = u.mu or self.default_mu
+        fzs = self.loads(s.ax, s.ay)
         radius, inertia = self.radius, self.inertia
-        positions, torque_per_bar, brake_bar, omega = (
-            self.positions,
-            self.torque_per_bar,
-            u.brake_bar,
-            s.omega,
-        )
+        pacejka, sat = self.pacejka, self.alpha_sat
+        shape, curvature = self.shape, self.curvature
+        slip_per_load, cornering = self.slip_per_load, self.cornering_per_load
+        torque_per_bar, brake_bar, omega = self.torque_per_bar, u.brake_bar, s.omega
         fx_body = fy_body = mz = 0.0
-        omega_new = []
+        omega_new = [0.0, 0.0, 0.0, 0.0]
         braking = False
-        for i, row in enumerate(rows):
-            _fz, fx, fy, _alpha, _kappa, _mu, dfx, vden = row
+        for i, (xi, yi) in enumerate(self.positions):
+            # -- tire forces (as in _evaluate) --
+            vxi = vx - r * yi
+            vyi = vy + r * xi
+            if i < 2:
+                vxw = vxi * cd + vyi * sd
+                vyw = vyi * cd - vxi * sd
+            else:
+                vxw, vyw = vxi, vyi
+            vden = abs(vxw)
+            if vden < V_EPS:
+                vden = V_EPS
+            alpha = atan2(-vyw, vden)
+            kappa = (omega[i] * radius - vxw) / vden
+            fz = fzs[i]
+            limit = mus[i] * fz
+            c_alpha = cornering[i] * fz
+            if not pacejka:
+                fy0 = c_alpha * (sat if alpha > sat else -sat if alpha < -sat else alpha)
+            elif limit > 0.0:  # pacejka_lateral, inline
+                ba = c_alpha / (shape * limit) * alpha
+                fy0 = limit * sin(shape * atan(ba - curvature * (ba - atan(ba))))
+            else:
+                fy0 = 0.0
+            c_kappa = slip_per_load * fz
+            fx0 = c_kappa * kappa
+            mag = hypot(fx0, fy0)
+            if mag > limit:
+                scale = limit / mag
+                fx, fy = fx0 * scale, fy0 * scale
+                dfx = c_kappa * scale * (fy0 / mag) ** 2
+            else:
+                fx, fy, dfx = fx0, fy0, c_kappa
+            # -- body forces and wheel spin --
             if i < 2:
                 bx = fx * cd - fy * sd
                 by = fx * sd + fy * cd
             else:
                 bx, by = fx, fy
-            xi, yi = positions[i]
             fx_body += bx
             fy_body += by
             mz += xi * by - yi * bx
@@ -188,8 +224,8 @@ class FourWheel:
             rate = (-fx * radius - brake) / inertia
             stiff = radius * radius * dfx / (inertia * vden)
             w = omega[i] + dt * rate / (1.0 + dt * stiff)
-            omega_new.append(w if w > 0.0 else 0.0)  # a brake holds the wheel, never reverses it
-        vx, vy, r = s.vx, s.vy, s.r
+            if w > 0.0:  # a brake holds the wheel, never reverses it
+                omega_new[i] = w
         resist = 0.0
         if vx > 0.0:
             resist = self.rolling + self.drag * vx * vx
