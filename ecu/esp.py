@@ -156,7 +156,8 @@ class EspFunction:
             self._steering_implausible(now, speed, delta, yaw, inp, est, mu),
             now,
         )
-        degraded = bool(self.dtcs.active())
+        active_dtcs = len(self.dtcs.active())
+        degraded = active_dtcs > 0
 
         # 4. reference and controller
         can_control = (
@@ -195,7 +196,7 @@ class EspFunction:
             self.requested = rate_limit(
                 self.requested, goal, dt, a.build_rate_bar_per_s, a.release_rate_bar_per_s
             )
-        active = any(p > 0.0 for p in self.requested)
+        active = max(self.requested) > 0.0  # pressures are never negative
         torque = 0.0
         if command.intervening:
             raw = cal.allocation.torque_reduction_per_nm * abs(command.mz)
@@ -210,7 +211,7 @@ class EspFunction:
             yaw_rate_ref_rad_s=ref.r_ref,
             yaw_moment_nm=command.mz,
             speed_mps=speed,
-            active_dtcs=len(self.dtcs.active()),
+            active_dtcs=active_dtcs,
             torque_reduction_pct=torque,
         )
 

@@ -7,6 +7,7 @@ starts and interpolates linearly per cycle.
 from __future__ import annotations
 
 import bisect
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,20 +38,9 @@ class GainSchedule:
 
     @classmethod
     def build(cls, vehicle: NominalVehicle, controller: Controller) -> GainSchedule:
-        model = Bicycle.nominal(vehicle, controller.cornering_stiffness_scale)
-        lo, hi, step = (
-            controller.schedule_min_speed_mps,
-            controller.schedule_max_speed_mps,
-            controller.schedule_step_mps,
-        )
-        n = round((hi - lo) / step)
-        speeds = [lo + i * step for i in range(n + 1)]
-        if speeds[-1] < hi - 1e-9:
-            speeds.append(hi)
-        gains = tuple(
-            lqr_gain(model, v, controller.q_vy, controller.q_r, controller.r_mz) for v in speeds
-        )
-        return cls(tuple(speeds), gains)
+        """The table for this vehicle and controller calibration (solved once per process and
+        remembered: a campaign builds many ECUs from one calibration)."""
+        return _build(vehicle, controller)
 
     def gain(self, vx: float) -> tuple[float, float]:
         """K at ``vx`` (m/s) by linear interpolation; the end values outside the table."""
@@ -64,3 +54,21 @@ class GainSchedule:
         w = (vx - v0) / (v1 - v0)
         (k00, k01), (k10, k11) = self.gains[i - 1], self.gains[i]
         return k00 + w * (k10 - k00), k01 + w * (k11 - k01)
+
+
+@functools.lru_cache(maxsize=32)
+def _build(vehicle: NominalVehicle, controller: Controller) -> GainSchedule:
+    model = Bicycle.nominal(vehicle, controller.cornering_stiffness_scale)
+    lo, hi, step = (
+        controller.schedule_min_speed_mps,
+        controller.schedule_max_speed_mps,
+        controller.schedule_step_mps,
+    )
+    n = round((hi - lo) / step)
+    speeds = [lo + i * step for i in range(n + 1)]
+    if speeds[-1] < hi - 1e-9:
+        speeds.append(hi)
+    gains = tuple(
+        lqr_gain(model, v, controller.q_vy, controller.q_r, controller.r_mz) for v in speeds
+    )
+    return GainSchedule(tuple(speeds), gains)

@@ -49,6 +49,8 @@ class PlantNode:
         net = codec.network
         self._specs = [net.message(name) for name in TRANSMITTED]
         self._next_due = {name: i * stagger_s for i, name in enumerate(TRANSMITTED)}
+        self._next_send = 0.0
+        """The earliest of ``_next_due``, s."""
         self._request_id = net.message(REQUEST).frame_id
         errors = sim.vehicle.sensors
 
@@ -72,23 +74,22 @@ class PlantNode:
     # -- the node loop ---------------------------------------------------------------------
     def poll(self, now: float) -> None:
         """Take every pending frame, advance the car to ``now``, send the frames now due."""
-        self.receive_pending(now)
+        recv = self.bus.recv
+        while (msg := recv(timeout=0.0)) is not None:
+            self.on_frame(msg, now)
         self.sim.advance_to(now)
+        if now + 1e-9 < self._next_send:
+            return
+        next_due = self._next_due
         for spec in self._specs:
-            due = self._next_due[spec.name]
+            due = next_due[spec.name]
             if now + 1e-9 >= due:
                 self._send(spec, now)
                 cycle = spec.cycle_time_s or 0.01
                 while due <= now + 1e-9:  # next slot on the cycle grid; late polls skip slots
                     due += cycle
-                self._next_due[spec.name] = due
-
-    def receive_pending(self, now: float) -> None:
-        while True:
-            msg = self.bus.recv(timeout=0.0)
-            if msg is None:
-                return
-            self.on_frame(msg, now)
+                next_due[spec.name] = due
+        self._next_send = min(next_due.values())
 
     def on_frame(self, msg: can.Message, now: float) -> None:
         """Check one frame; a valid brake request goes to the hydraulics."""
@@ -129,15 +130,23 @@ class PlantNode:
             }
         if name == "WSS_WheelSpeeds":
             radius = sim.vehicle.body.wheel_radius_m * KPH_PER_MPS
+            omega, wheel = s.omega, self._wheel
             return {
-                f"WSS_Speed{w}": sensor.measure(now, s.omega[i] * radius)
-                for i, (w, sensor) in enumerate(zip(WHEELS, self._wheel, strict=True))
+                "WSS_SpeedFL": wheel[0].measure(now, omega[0] * radius),
+                "WSS_SpeedFR": wheel[1].measure(now, omega[1] * radius),
+                "WSS_SpeedRL": wheel[2].measure(now, omega[2] * radius),
+                "WSS_SpeedRR": wheel[3].measure(now, omega[3] * radius),
             }
         if name == "HCU_BrakePressure":
-            values: dict[str, float] = {"HCU_Valid": 1, "HCU_FailSafe": int(sim.watchdog.failsafe)}
-            for i, (w, sensor) in enumerate(zip(WHEELS, self._pressure, strict=True)):
-                values[f"HCU_Pressure{w}"] = sensor.measure(now, sim.pressures[i])
-            return values
+            p, pressure = sim.pressures, self._pressure
+            return {
+                "HCU_Valid": 1,
+                "HCU_FailSafe": int(sim.watchdog.failsafe),
+                "HCU_PressureFL": pressure[0].measure(now, p[0]),
+                "HCU_PressureFR": pressure[1].measure(now, p[1]),
+                "HCU_PressureRL": pressure[2].measure(now, p[2]),
+                "HCU_PressureRR": pressure[3].measure(now, p[3]),
+            }
         raise ValueError(f"the plant does not send {name}")
 
     def _send(self, spec: MessageSpec, now: float) -> None:
