@@ -68,6 +68,8 @@ class EcuNode:
         self._next_cycle: float | None = None
         self._last_cycle: float | None = None
         self._sync_id = None if sync_on is None else codec.network.message(sync_on).frame_id
+        self._sync_pending = False
+        """A usable sync frame arrived since the last poll."""
         self._overrun_flag = False
         self._max_since_monitor = 0.0
         net = codec.network
@@ -82,17 +84,10 @@ class EcuNode:
     def poll(self, now: float) -> None:
         """Take pending frames; run the 10 ms cycle when it is due (or, with ``sync_on``, as
         soon as the sync message arrives)."""
-        synced = False
-        while (msg := self.bus.recv(timeout=0.0)) is not None:
-            status = self.rx.receive(msg, now)
-            if (
-                self._sync_id is not None
-                and msg.arbitration_id == self._sync_id
-                and not msg.is_extended_id
-                and status is not None
-                and status.usable
-            ):
-                synced = True
+        recv = self.bus.recv
+        while (msg := recv(timeout=0.0)) is not None:
+            self.on_frame(msg, now)
+        synced, self._sync_pending = self._sync_pending, False
         if self._next_cycle is None:
             self._next_cycle = now
         if (
@@ -112,6 +107,18 @@ class EcuNode:
         self._next_cycle += self.period_s * (SYNC_FALLBACK if self._sync_id is not None else 1.0)
         self._last_cycle = now
         self.run_cycle(now)
+
+    def on_frame(self, msg: can.Message, now: float) -> None:
+        """Check one frame received at ``now`` (the next ``poll`` takes the rest and runs the
+        cycle if this was the sync message). For loops that wait on the bus themselves."""
+        status = self.rx.receive(msg, now)
+        if (
+            msg.arbitration_id == self._sync_id
+            and not msg.is_extended_id
+            and status is not None
+            and status.usable
+        ):
+            self._sync_pending = True
 
     def run_cycle(self, now: float) -> None:
         start = time.perf_counter()

@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         sync = None if args.sync_on.lower() == "none" else args.sync_on
         node = EcuNode(bus, Codec(), calibration, enabled=not args.off, sync_on=sync)
         announce(f"espsim ecu ready: calibration {calibration.name}")
-        run_realtime([node], args.duration, stop)
+        run_realtime([node], args.duration, stop, wake_on=(bus, node) if sync else None)
     finally:
         bus.shutdown()
     write_json(args.summary, node.summary())

@@ -115,3 +115,29 @@ def test_an_exception_in_the_algorithm_means_fault_and_no_braking(
             rx.receive(msg, 0.0)
         assert rx["ESP_Status"].values["ESP_State"] == int(EspState.FAULT)
         assert rx["ESP_BrakeRequest"].values["BrkReq_Active"] == 0
+
+
+def test_a_sync_frame_handed_in_by_the_loop_starts_the_cycle() -> None:
+    """``on_frame`` (for loops that wait on the bus themselves) then ``poll`` at the same time:
+    the IMU frame starts the cycle at once, as if ``poll`` had read it from the bus."""
+    tx = CODEC.transmitter()
+    imu = {
+        "IMU_YawRateValid": 1,
+        "IMU_LatAccelValid": 1,
+        "IMU_LongAccelValid": 1,
+        "IMU_YawRate": 0.0,
+        "IMU_LatAccel": 0.0,
+        "IMU_LongAccel": 0.0,
+    }
+    with virtual_buses(2) as (ecu_bus, _probe):
+        ecu = EcuNode(ecu_bus, CODEC, CAL, sync_on="IMU_YawRateAccel")
+        ecu.poll(0.0)  # the first cycle starts the time grid
+        assert ecu.cycles == 1
+        ecu.poll(0.004)
+        assert ecu.cycles == 1  # not due on the grid, no sync frame
+        ecu.on_frame(tx.encode("IMU_YawRateAccel", imu), 0.007)
+        ecu.poll(0.007)
+        assert ecu.cycles == 2  # the sync frame started it, 3 ms before the grid would
+        assert ecu.rx["IMU_YawRateAccel"].status is MessageStatus.OK
+        ecu.poll(0.0075)
+        assert ecu.cycles == 2  # the sync request was used up

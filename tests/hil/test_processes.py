@@ -282,3 +282,44 @@ def test_run_with_parameter_files_by_path(tmp_path: Path) -> None:
         "manoeuvre",
     )
     assert report["frames"]["ESP_BrakeRequest"]["received"] > 100
+
+
+def test_real_time_loop_hands_frames_to_the_node_as_they_arrive() -> None:
+    """``run_realtime(wake_on=...)`` waits in ``bus.recv``: every frame reaches ``on_frame``
+    (none lost, none taken twice) and the nodes are polled right after each one."""
+    import threading
+
+    from hil.lockstep import virtual_buses
+    from hil.realtime import run_realtime
+
+    class Node:
+        def __init__(self) -> None:
+            self.events: list[str] = []
+
+        def on_frame(self, msg: can.Message, now: float) -> None:
+            self.events.append(f"frame {msg.arbitration_id}")
+
+        def poll(self, now: float) -> None:
+            if not self.events or self.events[-1] != "poll":
+                self.events.append("poll")
+
+    node = Node()
+    stop = threading.Event()
+    with virtual_buses(2) as (loop_bus, sender):
+
+        def send() -> None:
+            for i in range(5):
+                time.sleep(0.02)
+                sender.send(can.Message(arbitration_id=i + 1, data=b"", is_extended_id=False))
+            time.sleep(0.05)
+            stop.set()
+
+        thread = threading.Thread(target=send)
+        thread.start()
+        run_realtime([node], 5.0, stop, wake_on=(loop_bus, node))
+        thread.join()
+    frames = [e for e in node.events if e.startswith("frame")]
+    assert frames == [f"frame {i}" for i in range(1, 6)]
+    for i, event in enumerate(node.events[:-1]):
+        if event.startswith("frame"):
+            assert node.events[i + 1] == "poll"
