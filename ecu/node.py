@@ -69,6 +69,7 @@ class EcuNode:
         self._last_cycle: float | None = None
         self._sync_id = None if sync_on is None else codec.network.message(sync_on).frame_id
         self._sync_pending = False
+        self._last_sync: float | None = None
         """A usable sync frame arrived since the last poll."""
         self._overrun_flag = False
         self._max_since_monitor = 0.0
@@ -88,6 +89,8 @@ class EcuNode:
         while (msg := recv(timeout=0.0)) is not None:
             self.on_frame(msg, now)
         synced, self._sync_pending = self._sync_pending, False
+        if synced:
+            self._last_sync = now
         if self._next_cycle is None:
             self._next_cycle = now
         if (
@@ -107,6 +110,13 @@ class EcuNode:
         self._next_cycle += self.period_s * (SYNC_FALLBACK if self._sync_id is not None else 1.0)
         self._last_cycle = now
         self.run_cycle(now)
+
+    def next_deadline_s(self) -> float | None:
+        """When the next sync frame is expected (one period after the last), s; None without
+        ``sync_on`` or before the first. A real-time loop can be awake for it."""
+        if self._last_sync is None:
+            return None
+        return self._last_sync + self.period_s
 
     def on_frame(self, msg: can.Message, now: float) -> None:
         """Check one frame received at ``now`` (the next ``poll`` takes the rest and runs the

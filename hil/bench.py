@@ -3,6 +3,7 @@ bus-server throughput. Not part of the test suite (these machines are noisy)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import statistics
@@ -134,19 +135,37 @@ def direct_loop(seconds: float = 6.0) -> float:
 def lockstep(repeats: int) -> dict[str, Any]:
     out: dict[str, Any] = {}
     cycles: list[float] = []
+    end_to_end: list[float] = []
     for bus in ("inproc", "virtual"):
         factors = []
         for _ in range(repeats):
+            start = time.perf_counter()
             result = run_lockstep(_swd_config(bus))
+            total = time.perf_counter() - start
             factors.append(result.simulated_s / result.wall_s)
             if bus == "inproc":
                 cycles.extend(result.ecu_cycle_times_s)
+                end_to_end.append(result.simulated_s / total)
         out[f"real_time_factor_{bus}"] = stats(factors)
+    out["real_time_factor_inproc_with_setup_and_evaluation"] = stats(end_to_end)
+    filterpy_cfg = _swd_config("inproc")
+    estimator = dataclasses.replace(filterpy_cfg.calibration.estimator, kind="kf-filterpy")
+    filterpy_cfg = dataclasses.replace(
+        filterpy_cfg, calibration=dataclasses.replace(filterpy_cfg.calibration, estimator=estimator)
+    )
+    filterpy_cycles: list[float] = []
+    factors = []
+    for _ in range(repeats):
+        result = run_lockstep(filterpy_cfg)
+        factors.append(result.simulated_s / result.wall_s)
+        filterpy_cycles.extend(result.ecu_cycle_times_s)
+    out["real_time_factor_inproc_filterpy_kf"] = stats(factors)
     direct = [direct_loop() for _ in range(repeats)]
     out["real_time_factor_direct_calls"] = stats(direct)
     out["bus_cost_ratio"] = statistics.median(direct) / out["real_time_factor_inproc"]["median"]
     out["breakdown_s_per_simulated_s"] = breakdown()
     out["ecu_cycle_ms"] = stats(cycles, 1000.0)
+    out["ecu_cycle_ms_filterpy_kf"] = stats(filterpy_cycles, 1000.0)
     return out
 
 

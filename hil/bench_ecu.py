@@ -81,10 +81,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     print(f"ECU cycle compute time, article car, 180° sine with dwell, {args.repeat} runs of 6 s")
     print(
-        f"{'estimator':<10} {'cycles':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} "
+        f"{'estimator':<12} {'cycles':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} "
         f"{'lockstep x real time':>21}"
     )
-    kinds: tuple[EstimatorKind, ...] = ("kf", "ukf")
+    kinds: tuple[EstimatorKind, ...] = ("kf", "kf-filterpy", "ukf")
     for kind in kinds:
         times: list[float] = []
         factors = []
@@ -93,16 +93,16 @@ def main(argv: list[str] | None = None) -> int:
             times.extend(cycle)
             factors.append(6.0 / wall)
         print(
-            f"{kind:<10} {len(times):>7} {statistics.median(times) * 1e3:>10.3f} "
+            f"{kind:<12} {len(times):>7} {statistics.median(times) * 1e3:>10.3f} "
             f"{_pct(times, 0.99) * 1e3:>8.3f} {max(times) * 1e3:>8.3f} "
             f"{statistics.median(factors):>21.1f}"
         )
     print()
     print("side-slip estimation error on the same run (ESP on)")
-    print(f"{'estimator':<10} {'rms deg':>8} {'max deg':>8} {'max |beta| deg':>15}")
+    print(f"{'estimator':<12} {'rms deg':>8} {'max deg':>8} {'max |beta| deg':>15}")
     for kind in kinds:
         rms, worst, beta = estimation_error(kind)
-        print(f"{kind:<10} {rms:>8.3f} {worst:>8.3f} {beta:>15.2f}")
+        print(f"{kind:<12} {rms:>8.3f} {worst:>8.3f} {beta:>15.2f}")
     return 0
 
 

@@ -33,9 +33,12 @@ class RealTimeClock:
     def now(self) -> float:
         return time.monotonic() - self._start
 
-    def sleep_until(self, t: float) -> float:
-        """Sleep until ``now() >= t``; returns how late it woke, s (never negative)."""
-        delay = t - self.now()
+    def sleep_until(self, t: float, spin_s: float = 0.0) -> float:
+        """Sleep until ``now() >= t`` (the last ``spin_s`` busy-waiting); returns how late it
+        woke, s (never negative)."""
+        delay = t - spin_s - self.now()
         if delay > 0:
             time.sleep(delay)
+        while self.now() < t:
+            pass
         return max(0.0, self.now() - t)

@@ -30,10 +30,28 @@ def stop_on_signals() -> threading.Event:
     return stop
 
 
+SPIN_S = 0.0003
+"""s: how long before a deadline a loop stops sleeping and spins (a sleeping vCPU of a virtual
+machine can wake milliseconds late; a spinning one does not)."""
+SPIN_GRACE_S = 0.0015
+"""s: how long after an expected frame a waiting loop keeps spinning for it."""
+
+
 class FrameTaker(Protocol):
     """A node that can be handed a frame its loop received (see ``wake_on``)."""
 
     def on_frame(self, msg: can.Message, now: float) -> None: ...
+
+
+def next_deadline(nodes: Sequence[Node]) -> float | None:
+    """The earliest ``next_deadline_s()`` of the nodes that have one (clock time, s)."""
+    times = [
+        t
+        for node in nodes
+        if (method := getattr(node, "next_deadline_s", None)) is not None
+        and (t := method()) is not None
+    ]
+    return min(times, default=None)
 
 
 def run_realtime(
@@ -43,6 +61,7 @@ def run_realtime(
     clock: RealTimeClock | None = None,
     tick_s: float = TICK_S,
     wake_on: tuple[can.BusABC, FrameTaker] | None = None,
+    spin: bool = True,
 ) -> float:
     """Poll ``nodes`` every ``tick_s`` of ``clock`` until ``until_s`` (clock time) or ``stop``;
     returns the clock time. Late ticks are not repeated: the nodes catch up from the clock.
@@ -50,6 +69,11 @@ def run_realtime(
     With ``wake_on = (bus, node)`` the loop waits between ticks in ``bus.recv`` instead of
     sleeping: a frame that arrives is handed to ``node.on_frame`` and the nodes are polled at
     once, so a frame-triggered task starts when its frame arrives, not at the next tick.
+
+    With ``spin`` the loop busy-waits the last ``SPIN_S`` before a node's deadline (a node's
+    ``next_deadline_s()``: a frame to send, an expected frame to take), and with ``wake_on``
+    until ``SPIN_GRACE_S`` after it, so timed frames do not inherit the scheduler's wake-up
+    latency. It costs about 0.3–2 ms of CPU per deadline.
     """
     gc.collect()
     gc.freeze()  # what exists now is never scanned again: shorter collector pauses
@@ -63,15 +87,24 @@ def run_realtime(
             node.poll(now)
         if now >= next_tick:
             next_tick = (int(now / tick_s) + 1) * tick_s
+        due = next_deadline(nodes) if spin else None
         if wake_on is None:
-            clock.sleep_until(next_tick)
+            precise = due is not None and due <= next_tick + 1e-9
+            clock.sleep_until(next_tick, SPIN_S if precise else 0.0)
             continue
         bus, taker = wake_on
-        delay = next_tick - clock.now()
-        if delay > 0.0:
-            msg = bus.recv(timeout=delay)
-            if msg is not None:
-                taker.on_frame(msg, clock.now())
+        now = clock.now()
+        spin_from = spin_until = next_tick
+        if due is not None and now <= due + SPIN_GRACE_S:  # a frame is expected about now
+            spin_from = min(next_tick, max(now, due - SPIN_S))
+            spin_until = min(next_tick, due + SPIN_GRACE_S)
+        msg = None
+        if spin_from > now:
+            msg = bus.recv(timeout=spin_from - now)
+        while msg is None and clock.now() < spin_until:
+            msg = bus.recv(timeout=0.0)
+        if msg is not None:
+            taker.on_frame(msg, clock.now())
     return now
 
 

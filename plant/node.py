@@ -91,6 +91,10 @@ class PlantNode:
                 next_due[spec.name] = due
         self._next_send = min(next_due.values())
 
+    def next_deadline_s(self) -> float:
+        """When the next frame is due, s (for a real-time loop that wants to be on time)."""
+        return self._next_send
+
     def on_frame(self, msg: can.Message, now: float) -> None:
         """Check one frame; a valid brake request goes to the hydraulics."""
         status = self.rx.receive(msg, now)

@@ -108,6 +108,11 @@ def print_table(r: dict[str, Any]) -> None:
         )
     )
     print(f"no-CAN direct calls / CAN lockstep: {lock['bus_cost_ratio']:.2f}")
+    kf, fp = lock["ecu_cycle_ms"], lock["ecu_cycle_ms_filterpy_kf"]
+    print(
+        f"ECU cycle, Kalman filter in plain floats: median {kf['median']:.3f} ms, p99 "
+        f"{kf['p99']:.3f} ms; run by filterpy: median {fp['median']:.3f} ms, p99 {fp['p99']:.3f} ms"
+    )
     b = lock["breakdown_s_per_simulated_s"]
     print("per simulated second: " + ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in b.items()))
     print()

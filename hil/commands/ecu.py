@@ -25,6 +25,13 @@ def add_subparser(subparsers: Any) -> None:
         help="run the 10 ms task when this message arrives (default: "
         "%(default)s); 'none' for a purely time-triggered task",
     )
+    parser.add_argument(
+        "--spin",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="with --sync-on: busy-wait from 0.3 ms before the sync frame is expected until it "
+        "comes (default: off; on two cores the spinning competes with the plant and the bus)",
+    )
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     parser.add_argument(
         "--summary",
@@ -53,7 +60,9 @@ def run(args: argparse.Namespace) -> int:
         sync = None if args.sync_on.lower() == "none" else args.sync_on
         node = EcuNode(bus, Codec(), calibration, enabled=not args.off, sync_on=sync)
         announce(f"espsim ecu ready: calibration {calibration.name}")
-        run_realtime([node], args.duration, stop, wake_on=(bus, node) if sync else None)
+        run_realtime(
+            [node], args.duration, stop, wake_on=(bus, node) if sync else None, spin=args.spin
+        )
     finally:
         bus.shutdown()
     write_json(args.summary, node.summary())

@@ -47,6 +47,13 @@ def add_subparser(subparsers: Any) -> None:
         help="hold the car (and its clock) until the first frame of MESSAGE, "
         "e.g. ESP_BrakeRequest: the scenario starts when the ECU is up",
     )
+    parser.add_argument(
+        "--spin",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="busy-wait the last 0.3 ms before each frame is due, so frames leave on time "
+        "(default: on; about 12%% of a core)",
+    )
     can.cli.add_bus_arguments(parser)
     parser.set_defaults(func=run)
 
@@ -86,11 +93,11 @@ def run(args: argparse.Namespace) -> int:
         if args.start_on:
             wait_for_frame(bus, codec.network.message(args.start_on).frame_id, stop)
         clock = RealTimeClock()
-        run_realtime([node], duration, stop, clock)
+        run_realtime([node], duration, stop, clock, spin=args.spin)
         simulated = sim.t
         if args.hold and not stop.is_set():
             announce("espsim plant done")
-            run_realtime([node], duration + HOLD_LIMIT_S, stop, clock)
+            run_realtime([node], duration + HOLD_LIMIT_S, stop, clock, spin=args.spin)
     finally:
         bus.shutdown()
     if args.truth is not None:

@@ -141,3 +141,11 @@ def test_a_sync_frame_handed_in_by_the_loop_starts_the_cycle() -> None:
         assert ecu.rx["IMU_YawRateAccel"].status is MessageStatus.OK
         ecu.poll(0.0075)
         assert ecu.cycles == 2  # the sync request was used up
+        assert ecu.next_deadline_s() == pytest.approx(0.017)  # the next IMU frame, expected
+
+
+def test_without_sync_the_ecu_expects_no_frame() -> None:
+    with virtual_buses(1) as (ecu_bus,):
+        ecu = EcuNode(ecu_bus, CODEC, CAL)
+        ecu.poll(0.0)
+        assert ecu.next_deadline_s() is None

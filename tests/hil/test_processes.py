@@ -323,3 +323,27 @@ def test_real_time_loop_hands_frames_to_the_node_as_they_arrive() -> None:
     for i, event in enumerate(node.events[:-1]):
         if event.startswith("frame"):
             assert node.events[i + 1] == "poll"
+
+
+def test_deadlines_and_spinning_sleep() -> None:
+    from hil.clock import RealTimeClock
+    from hil.realtime import next_deadline
+
+    class At:
+        def __init__(self, t: float | None) -> None:
+            self.t = t
+
+        def poll(self, now: float) -> None: ...
+
+        def next_deadline_s(self) -> float | None:
+            return self.t
+
+    class Plain:
+        def poll(self, now: float) -> None: ...
+
+    assert next_deadline([Plain(), At(None)]) is None
+    assert next_deadline([At(0.5), Plain(), At(0.2), At(None)]) == 0.2
+    clock = RealTimeClock()
+    target = clock.now() + 0.005
+    late = clock.sleep_until(target, spin_s=0.002)
+    assert clock.now() >= target and late >= 0.0
