@@ -231,7 +231,12 @@ def _tmpdir() -> str:
 
 # -- 3. bus server throughput and latency -------------------------------------------------
 _CLIENT = r"""
-import sys, time, struct, can
+import logging, sys, time, struct, can
+class Count(logging.Handler):  # python-can warns for every read that cuts a frame line
+    n = 0
+    def emit(self, record): Count.n += 1
+_log = logging.getLogger("can.interfaces.socketcand.socketcand")
+_log.addHandler(Count()); _log.propagate = False
 role, port, n, rate = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
 bus = can.Bus(interface="socketcand", channel="bench", host="127.0.0.1", port=port,
               tcp_tune=True)
@@ -261,7 +266,7 @@ else:
     lat.sort()
     span = (now - first) if got > 1 else 0.0
     print(got, span, lat[len(lat) // 2] if lat else -1,
-          lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else -1, flush=True)
+          lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else -1, Count.n, flush=True)
 bus.shutdown()
 """
 
@@ -283,8 +288,11 @@ def _server() -> Iterator[int]:
         server.wait(10)
 
 
-def _pair(port: int, count: int, rate: float, timeout: float) -> tuple[int, float, float, float]:
-    """A sender and a receiver process: (received, span s, latency p50 s, latency p99 s)."""
+def _pair(
+    port: int, count: int, rate: float, timeout: float
+) -> tuple[int, float, float, float, int]:
+    """A sender and a receiver process: (received, span s, latency p50 s, latency p99 s,
+    reads that cut a frame line, which python-can's client buffers and completes)."""
     procs = [
         subprocess.Popen(
             [sys.executable, "-c", _CLIENT, role, str(port), str(count), str(rate)],
@@ -303,7 +311,7 @@ def _pair(port: int, count: int, rate: float, timeout: float) -> tuple[int, floa
         p.stdin.flush()
     out = procs[0].communicate(timeout=timeout)[0].split()
     procs[1].wait(60)
-    return int(out[0]), float(out[1]), float(out[2]), float(out[3])
+    return int(out[0]), float(out[1]), float(out[2]), float(out[3]), int(out[4])
 
 
 def bus_server(n: int, rates: list[float]) -> dict[str, Any]:
@@ -311,7 +319,7 @@ def bus_server(n: int, rates: list[float]) -> dict[str, Any]:
     with _server() as port:
         for rate in [0.0, *rates]:
             count = n if rate == 0 else int(min(n, rate * 5))
-            got, span, p50, p99 = _pair(port, count, rate, timeout=120)
+            got, span, p50, p99, partial = _pair(port, count, rate, timeout=120)
             results.append(
                 {
                     "offered_frames_per_s": rate or "as fast as possible",
@@ -320,6 +328,7 @@ def bus_server(n: int, rates: list[float]) -> dict[str, Any]:
                     "lost": count - got,
                     "frames_per_s": got / span if span > 0 else None,
                     "latency_ms": {"median": p50 * 1000, "p99": p99 * 1000},
+                    "partial_reads": partial,
                 }
             )
     return {"bus_server_2_clients": results, "python_can_virtual_baseline": _virtual(n)}
@@ -369,11 +378,12 @@ def loss_at_capacity(seconds: float) -> dict[str, Any]:
     """4 500 frames/s through the bus server for ``seconds``: frames lost."""
     count = int(4500 * seconds)
     with _server() as port:
-        got, _, _, p99 = _pair(port, count, 4500.0, timeout=seconds + 120)
+        got, _, _, p99, partial = _pair(port, count, 4500.0, timeout=seconds + 120)
     return {
         "seconds": seconds,
         "sent": count,
         "received": got,
         "lost": count - got,
         "latency_ms_p99": p99 * 1000,
+        "partial_reads": partial,
     }
