@@ -170,8 +170,47 @@ def lockstep(repeats: int) -> dict[str, Any]:
 
 
 # -- 2. processes over the bus server -----------------------------------------------------
-def processes(seconds: float) -> dict[str, Any]:
-    """``espsim run`` in real time; latency, jitter and loss from its recorded bus log."""
+def processes(seconds: float, repeats: int = 1) -> dict[str, Any]:
+    """``repeats`` runs of ``espsim run`` in real time; latency, jitter and loss from their
+    recorded bus logs (bus-server timestamps), pooled over the runs and per run."""
+    runs = []
+    for _ in range(repeats):
+        run = _process_run(seconds)
+        if "error" in run:
+            return run
+        runs.append(run)
+    latencies = [x for r in runs for x in r["latencies"]]
+    jitter = {}
+    for name in runs[0]["deviations"]:
+        pooled = [x for r in runs for x in r["deviations"][name]]
+        jitter[name] = stats(pooled, 1000.0)
+    worst_per_run = [
+        max(stats(d, 1000.0)["p99"] or 0.0 for d in r["deviations"].values()) for r in runs
+    ]
+    lost: dict[str, int] = {}
+    for r in runs:
+        for name, n in r["lost"].items():
+            lost[name] = lost.get(name, 0) + n
+    return {
+        "runs": repeats,
+        "seconds_per_run": seconds,
+        "reaction_latency_ms": stats(latencies, 1000.0),
+        "reaction_latency_p99_per_run_ms": [stats(r["latencies"], 1000.0)["p99"] for r in runs],
+        "transmit_jitter_ms": jitter,
+        "transmit_jitter_p99_worst_ms": max(
+            (j["p99"] for j in jitter.values() if j["p99"] is not None), default=None
+        ),
+        "transmit_jitter_p99_worst_per_run_ms": worst_per_run,
+        "frames_lost": lost,
+        "ecu_cycle_ms": [r["report"]["ecu"]["cycle_ms"] for r in runs],
+        "deadline_overruns": sum(r["report"]["ecu"]["deadline_overruns"] or 0 for r in runs),
+        "real_time_factor": [r["report"]["real_time_factor"] for r in runs],
+    }
+
+
+def _process_run(seconds: float) -> dict[str, Any]:
+    """One ``espsim run``: sensor-to-brake-request latencies (s), per-message deviations from
+    the DBC cycle (s), frames lost, and its JSON report."""
     from .trace import Trace
 
     out_dir = Path(_tmpdir()) / "run"
@@ -191,12 +230,11 @@ def processes(seconds: float) -> dict[str, Any]:
     trace = Trace(codec)
     with can.LogReader(report["log"]) as reader:
         trace.extend(reader)
-    jitter = {}
+    deviations = {}
     for spec in codec.network.messages:
         t = trace.times(spec.name)
         if t.size > 2 and spec.cycle_time_s:
-            dev = np.abs(np.diff(t) - spec.cycle_time_s)
-            jitter[spec.name] = stats(dev.tolist(), 1000.0)
+            deviations[spec.name] = np.abs(np.diff(t) - spec.cycle_time_s).tolist()
     imu = trace.times("IMU_YawRateAccel")
     brake = trace.times("ESP_BrakeRequest")
     latencies = []
@@ -205,17 +243,7 @@ def processes(seconds: float) -> dict[str, Any]:
         if i >= 0:
             latencies.append(float(tb - imu[i]))
     lost = {k: v["lost"] + v["missing"] for k, v in report["frames"].items()}
-    return {
-        "reaction_latency_ms": stats(latencies, 1000.0),
-        "transmit_jitter_ms": jitter,
-        "transmit_jitter_p99_worst_ms": max(
-            (j["p99"] for j in jitter.values() if j["p99"] is not None), default=None
-        ),
-        "frames_lost": lost,
-        "ecu_cycle_ms": report["ecu"]["cycle_ms"],
-        "deadline_overruns": report["ecu"]["deadline_overruns"],
-        "real_time_factor": report["real_time_factor"],
-    }
+    return {"latencies": latencies, "deviations": deviations, "lost": lost, "report": report}
 
 
 _TMP: list[Any] = []

@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     quick = args.quick
     steps: list[tuple[str, Callable[[], Any]]] = [
         ("lockstep", lambda: bench.lockstep(2 if quick else 5)),
-        ("processes", lambda: bench.processes(3.0 if quick else 10.0)),
+        ("processes", lambda: bench.processes(3.0 if quick else 10.0, 1 if quick else 3)),
         (
             "bus_server",
             lambda: bench.bus_server(
@@ -130,3 +130,17 @@ def print_table(r: dict[str, Any]) -> None:
         f"python-can virtual bus (in-process baseline): {v['frames_per_s']:,.0f} frames/s, "
         f"latency median {v['latency_ms_median']:.3f} ms, p99 {v['latency_ms_p99']:.3f} ms"
     )
+    p = r["processes"]
+    if "error" in p:
+        print(f"processes: {p['error']}")
+        return
+    print()
+    print(
+        f"real time, {p['runs']} runs of {p['seconds_per_run']:g} s: reaction latency p99 per run "
+        + ", ".join(f"{x:.2f}" for x in p["reaction_latency_p99_per_run_ms"])
+        + " ms; worst transmit jitter p99 per run "
+        + ", ".join(f"{x:.2f}" for x in p["transmit_jitter_p99_worst_per_run_ms"])
+        + f" ms; frames lost {sum(p['frames_lost'].values())}"
+    )
+    for name, j in p["transmit_jitter_ms"].items():
+        print(f"  {name:<20} jitter median {j['median']:.3f} ms, p99 {j['p99']:.3f} ms")
