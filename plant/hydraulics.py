@@ -22,28 +22,48 @@ def follow_pressure(pressure: float, target: float, dt: float, params: Hydraulic
     release rate, then the result to [0, max pressure]. Within ``SETTLED_BAR`` of the target
     the target is reached (an exponential alone never gets there). Units: bar, s.
     """
-    target = min(max(target, 0.0), params.max_pressure_bar)
-    lagged = target + (pressure - target) * math.exp(-dt / params.lag_s)
+    return _follow(
+        pressure,
+        target,
+        math.exp(-dt / params.lag_s),
+        params.build_rate_bar_per_s * dt,
+        -params.release_rate_bar_per_s * dt,
+        params.max_pressure_bar,
+    )
+
+
+def _follow(
+    pressure: float, target: float, decay: float, up: float, down: float, p_max: float
+) -> float:
+    """:func:`follow_pressure` with its constants worked out: e^(−dt/lag), the largest rise and
+    the largest (negative) fall in one step, the maximum pressure."""
+    target = min(max(target, 0.0), p_max)
+    lagged = target + (pressure - target) * decay
     if abs(lagged - target) < SETTLED_BAR:
         lagged = target
     change = lagged - pressure
-    change = min(change, params.build_rate_bar_per_s * dt)
-    change = max(change, -params.release_rate_bar_per_s * dt)
-    return min(max(pressure + change, 0.0), params.max_pressure_bar)
+    change = min(change, up)
+    change = max(change, down)
+    return min(max(pressure + change, 0.0), p_max)
 
 
 def follow_pressures(
     pressures: Wheels, targets: Wheels, dt: float, params: HydraulicsParams
 ) -> Wheels:
-    """All four wheels, FL FR RL RR."""
+    """All four wheels, FL FR RL RR (a wheel at its target stays there)."""
     if pressures == targets:  # nothing to do (most of the time: all zero)
         return pressures
-    p, t = pressures, targets
+    decay = math.exp(-dt / params.lag_s)
+    up = params.build_rate_bar_per_s * dt
+    down = -params.release_rate_bar_per_s * dt
+    p_max = params.max_pressure_bar
+    p0, p1, p2, p3 = pressures
+    t0, t1, t2, t3 = targets
     return (
-        follow_pressure(p[0], t[0], dt, params),
-        follow_pressure(p[1], t[1], dt, params),
-        follow_pressure(p[2], t[2], dt, params),
-        follow_pressure(p[3], t[3], dt, params),
+        p0 if p0 == t0 and 0.0 <= p0 <= p_max else _follow(p0, t0, decay, up, down, p_max),
+        p1 if p1 == t1 and 0.0 <= p1 <= p_max else _follow(p1, t1, decay, up, down, p_max),
+        p2 if p2 == t2 and 0.0 <= p2 <= p_max else _follow(p2, t2, decay, up, down, p_max),
+        p3 if p3 == t3 and 0.0 <= p3 <= p_max else _follow(p3, t3, decay, up, down, p_max),
     )
 
 
@@ -82,4 +102,6 @@ class RequestWatchdog:
             self.requested = ZERO4
         r = self.requested
         d = driver_bar
+        if r is ZERO4 and d == 0.0:  # no request, no driver braking: the usual case
+            return ZERO4
         return (max(d, r[0]), max(d, r[1]), max(d, r[2]), max(d, r[3]))

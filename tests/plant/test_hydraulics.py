@@ -72,3 +72,22 @@ def test_inactive_request_means_no_pressure_and_driver_always_passes() -> None:
     dog.accept(0.0, False, (80.0, 80.0, 80.0, 80.0))
     assert dog.targets(0.01) == (0.0,) * 4
     assert dog.targets(1.0, driver_bar=30.0) == (30.0,) * 4  # released ESP, driver still brakes
+
+
+def test_four_wheels_at_once_equal_each_wheel_alone() -> None:
+    """follow_pressures (constants worked out once, wheels at their target skipped) gives
+    exactly what follow_pressure gives wheel by wheel."""
+    import random
+
+    from plant.vehicle import load_vehicle
+
+    params = load_vehicle("sedan").hydraulics
+    rng = random.Random(3)
+    levels = [0.0, 0.04, 1.0, 50.0, 199.99, 200.0, 250.0, -5.0]
+    for _ in range(2000):
+        p = tuple(rng.choice([rng.uniform(0, 200), rng.choice(levels[:6])]) for _ in range(4))
+        t = tuple(rng.choice([rng.uniform(-10, 260), rng.choice(levels), p[i]]) for i in range(4))
+        dt = rng.choice([0.001, 0.01])
+        together = follow_pressures(p, t, dt, params)  # type: ignore[arg-type]
+        alone = tuple(follow_pressure(p[i], t[i], dt, params) for i in range(4))
+        assert together == alone, (p, t, dt)
