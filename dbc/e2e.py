@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from fastcrc import crc8
 
@@ -46,7 +46,6 @@ class Profile2:
 
     data_ids: tuple[int, ...]
     max_delta_counter: int = 3
-    _id_bytes: tuple[bytes, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if len(self.data_ids) != COUNTER_MODULO:
@@ -56,12 +55,10 @@ class Profile2:
             raise ValueError(f"profile 2 data IDs must be 0..255, got {bad}")
         if not 1 <= self.max_delta_counter < COUNTER_MODULO:
             raise ValueError(f"max_delta_counter must be 1..15, got {self.max_delta_counter}")
-        object.__setattr__(self, "_id_bytes", tuple(bytes((d,)) for d in self.data_ids))
 
     def crc(self, payload: bytes | bytearray) -> int:
         """CRC-8H2F of ``payload[1:]`` followed by the data ID its counter selects."""
-        # profile2_crc(payload, data_id), inline: it runs for every frame sent and received
-        return _crc8h2f(payload[1:] + self._id_bytes[payload[COUNTER_BYTE] & COUNTER_MASK])
+        return profile2_crc(payload, self.data_ids[payload[COUNTER_BYTE] & COUNTER_MASK])
 
     def check_counter(self, received: int, last: int) -> tuple[CounterCheck, int]:
         """Classify ``received`` against the last accepted counter; returns (check, delta)."""
@@ -77,7 +74,7 @@ class Profile2:
 
 def profile2_crc(payload: bytes | bytearray, data_id: int) -> int:
     """CRC-8H2F over ``payload[1:]`` and then ``data_id`` (profile 2's CRC input)."""
-    return _crc8h2f(bytes(payload[1:]) + data_id.to_bytes(1, "little"))
+    return _crc8h2f(payload[1:] + bytes((data_id,)))
 
 
 def parse_data_id_list(text: str) -> tuple[int, ...]:

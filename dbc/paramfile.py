@@ -104,12 +104,31 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ParameterError(str(file), "", f"not valid TOML: {exc}") from None
 
 
-def build(cls: type[T], data: Mapping[str, Any], file: str, prefix: str = "") -> T:
-    """Build dataclass ``cls`` from ``data``: every field required, no other key allowed."""
+FILE_KEY = "file_key"
+"""Field metadata: the key of the field in the file when it differs from the field's name."""
+
+
+def build(
+    cls: type[T],
+    data: Mapping[str, Any],
+    file: str,
+    prefix: str = "",
+    given: Mapping[str, Any] | None = None,
+) -> T:
+    """Build dataclass ``cls`` from ``data``: every field required, no other key allowed.
+
+    ``given`` supplies fields that do not come from the file (a name, say); a field's
+    ``FILE_KEY`` metadata names its key in the file when that differs from the field name.
+    """
     if not isinstance(data, Mapping):
         raise ParameterError(file, prefix, f"expected a table, got {data!r}")
+    given = dict(given or {})
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    fields = {
+        f.metadata.get(FILE_KEY, f.name): f
+        for f in dataclasses.fields(cls)  # type: ignore[arg-type]
+        if f.name not in given
+    }
     unknown = sorted(set(data) - set(fields))
     if unknown:
         where = _key(prefix, unknown[0])
@@ -125,12 +144,12 @@ def build(cls: type[T], data: Mapping[str, Any], file: str, prefix: str = "") ->
     ]
     if missing:
         raise ParameterError(file, _key(prefix, missing[0]), "missing key")
-    values: dict[str, Any] = {}
+    values: dict[str, Any] = given
     for name, fld in fields.items():
         if name not in data:
             continue  # optional: its default applies
         key = _key(prefix, name)
-        values[name] = _value(hints[name], data[name], file, key, fld.metadata.get("check"))
+        values[fld.name] = _value(hints[fld.name], data[name], file, key, fld.metadata.get("check"))
     return cls(**values)
 
 

@@ -16,7 +16,7 @@ from typing import cast
 import can
 from cantools.database.errors import DecodeError
 
-from .e2e import COUNTER_BYTE, COUNTER_MASK, COUNTER_MODULO, CounterCheck
+from .e2e import COUNTER_BYTE, COUNTER_MASK, CounterCheck
 from .errors import UnknownMessageError
 from .spec import MessageSpec, Network
 
@@ -182,14 +182,12 @@ class Receiver:
             last = state.counter
             state.counter = counter
             if last is not None and previous in _SYNCED:
-                delta = (counter - last) % COUNTER_MODULO
-                if delta != 1:  # e2e.check_counter, inline for the common case
-                    check, delta = e2e.check_counter(counter, last)
-                    if check is CounterCheck.REPEATED:
-                        return self._reject(state, MessageStatus.REPEATED)
-                    if check is CounterCheck.WRONG_SEQUENCE:
-                        return self._reject(state, MessageStatus.WRONG_SEQUENCE)
-                    lost = delta - 1
+                check, delta = e2e.check_counter(counter, last)
+                if check is CounterCheck.REPEATED:
+                    return self._reject(state, MessageStatus.REPEATED)
+                if check is CounterCheck.WRONG_SEQUENCE:
+                    return self._reject(state, MessageStatus.WRONG_SEQUENCE)
+                lost = delta - 1
         try:
             values = cast("dict[str, float]", spec.cantools_message.decode(data, False))  # type: ignore[arg-type]
         except (DecodeError, ValueError):  # cannot happen at the right length; never propagate

@@ -26,7 +26,6 @@ class Transmitter:
     def __init__(self, network: Network) -> None:
         self.network = network
         self._counters: dict[str, int] = {spec.name: 0 for spec in network.messages}
-        self._specs = {spec.name: spec for spec in network.messages}
 
     # -- counters ---------------------------------------------------------------------------
     def next_counter(self, name: str) -> int:
@@ -58,7 +57,7 @@ class Transmitter:
         Raises :class:`SignalRangeError` naming message, signal, value and range for a value
         outside the DBC limits, :class:`SignalError` for missing or unknown signals.
         """
-        spec = self._specs.get(name) or self.network.message(name)
+        spec = self.network.message(name)
         if values.keys() != spec.payload_names:
             raise _mismatch(spec, values)
         for signal, low, high, _named in spec.range_checks:

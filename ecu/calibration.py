@@ -137,16 +137,6 @@ class Calibration:
     diagnostics: Diagnostics
 
 
-@dataclass(frozen=True)
-class _CalibrationFile:
-    vehicle: NominalVehicle
-    estimator: Estimator
-    reference: Reference
-    controller: Controller
-    allocation: Allocation
-    diagnostics: Diagnostics
-
-
 def available_calibrations() -> list[str]:
     return packaged(CALIBRATION_DIR)
 
@@ -155,7 +145,7 @@ def load_calibration(name_or_path: str | Path) -> Calibration:
     """A packaged calibration by name or a TOML file by path, every key checked."""
     path = resolve(name_or_path, CALIBRATION_DIR, "calibration")
     data = read_toml(path)
-    parsed = build(_CalibrationFile, data, str(path))
+    parsed = build(Calibration, data, str(path), given={"name": path.stem})
     c = parsed.controller
     if not c.schedule_min_speed_mps < c.schedule_max_speed_mps:
         raise ParameterError(
@@ -169,6 +159,4 @@ def load_calibration(name_or_path: str | Path) -> Calibration:
             "controller.exit_yaw_rate_error_deg_s",
             f"{c.exit_yaw_rate_error_deg_s!r} must not exceed entry_yaw_rate_error_deg_s",
         )
-    return Calibration(
-        path.stem, **{k: getattr(parsed, k) for k in _CalibrationFile.__dataclass_fields__}
-    )
+    return parsed

@@ -70,11 +70,15 @@ class LinearKalman:
         self.cal = cal
         self.backend = backend
         p0 = ((cal.initial_variance_vy, 0.0), (0.0, cal.initial_variance_r))
-        self.filter = Kalman2((0.0, 0.0), p0)
         self._var_yaw = cal.yaw_rate_noise_rad_s**2
         self._var_ay = cal.lat_accel_noise_m_s2**2
+        self.filter: Kalman2 | None = None
+        """The plain-float filter (backend ``floats``)."""
         self.kf: KalmanFilter | None = None
-        if backend == "filterpy":
+        """filterpy's filter (backend ``filterpy``)."""
+        if backend == "floats":
+            self.filter = Kalman2((0.0, 0.0), p0)
+        else:
             kf = KalmanFilter(dim_x=2, dim_z=2, dim_u=2)
             kf.x = np.zeros((2, 1))
             kf.P = np.array(p0)
@@ -90,10 +94,11 @@ class LinearKalman:
     def reset(self, vy: float, r: float) -> None:
         """Restart from state (vy, r) with the initial covariance."""
         p0 = ((self.cal.initial_variance_vy, 0.0), (0.0, self.cal.initial_variance_r))
-        self.filter = Kalman2((vy, r), p0)
         if self.kf is not None:
             self.kf.x = np.array(((vy,), (r,)))
             self.kf.P = np.array(p0)
+        else:
+            self.filter = Kalman2((vy, r), p0)
 
     def step(
         self,
@@ -109,15 +114,18 @@ class LinearKalman:
             r = yaw_rate if yaw_rate is not None else 0.0
             if self.kf is not None:
                 self.kf.x[0, 0], self.kf.x[1, 0] = 0.0, r
-            self.filter.x = (0.0, r)
+            elif self.filter is not None:
+                self.filter.x = (0.0, r)
             return Estimate(0.0, r, 0.0, 0.0, 0.0)
         a, b_delta, b_mz = self.model.matrices(vx)
         f, (g_delta, g_mz) = discretise(a, (b_delta, b_mz), dt)
         q = (self.cal.process_noise_vy * dt, self.cal.process_noise_r * dt)
-        c_vy, c_r, d_delta = self.model.lateral_acceleration_row(vx)
+        row = self.model.lateral_acceleration_row(vx)
         if self.kf is not None:
-            return self._step_filterpy(vx, delta, mz_brake, yaw_rate, ay, f, g_delta, g_mz, q)
+            return self._step_filterpy(vx, delta, mz_brake, yaw_rate, ay, f, g_delta, g_mz, q, row)
         kf = self.filter
+        assert kf is not None
+        c_vy, c_r, d_delta = row
         kf.predict(
             f,
             (g_delta[0] * delta + g_mz[0] * mz_brake, g_delta[1] * delta + g_mz[1] * mz_brake),
@@ -151,7 +159,9 @@ class LinearKalman:
         g_delta: tuple[float, float],
         g_mz: tuple[float, float],
         q: tuple[float, float],
+        row: tuple[float, float, float],
     ) -> Estimate:
+        """The same cycle run by filterpy's ``KalmanFilter``; ``row`` is (c_vy, c_r, d_δ)."""
         kf = self.kf
         assert kf is not None
         (f1, f2) = f
@@ -163,7 +173,7 @@ class LinearKalman:
         u[0, 0], u[1, 0] = delta, mz_brake
         kf.predict(u=u)
         nis = innovation = 0.0
-        c_vy, c_r, d_delta = self.model.lateral_acceleration_row(vx)
+        c_vy, c_r, d_delta = row
         if yaw_rate is not None and ay is not None:
             z = np.array(((yaw_rate,), (ay - d_delta * delta,)))
             kf.update(z, R=self._r_full, H=np.array(((0.0, 1.0), (c_vy, c_r))))

@@ -69,8 +69,9 @@ class EcuNode:
         self._last_cycle: float | None = None
         self._sync_id = None if sync_on is None else codec.network.message(sync_on).frame_id
         self._sync_pending = False
-        self._last_sync: float | None = None
         """A usable sync frame arrived since the last poll."""
+        self._last_sync: float | None = None
+        """``now`` of the poll that took the last sync frame."""
         self._overrun_flag = False
         self._max_since_monitor = 0.0
         net = codec.network

@@ -132,34 +132,33 @@ def direct_loop(seconds: float = 6.0) -> float:
     return seconds / (time.perf_counter() - start)
 
 
+def _lockstep_runs(cfg: RunConfig, repeats: int) -> tuple[list[float], list[float], list[float]]:
+    """``repeats`` lockstep runs: real-time factors of the loop, factors with set-up and
+    evaluation, and every ECU cycle's compute time (s)."""
+    factors, end_to_end, cycles = [], [], []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = run_lockstep(cfg)
+        total = time.perf_counter() - start
+        factors.append(result.simulated_s / result.wall_s)
+        end_to_end.append(result.simulated_s / total)
+        cycles.extend(result.ecu_cycle_times_s)
+    return factors, end_to_end, cycles
+
+
 def lockstep(repeats: int) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    cycles: list[float] = []
-    end_to_end: list[float] = []
-    for bus in ("inproc", "virtual"):
-        factors = []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            result = run_lockstep(_swd_config(bus))
-            total = time.perf_counter() - start
-            factors.append(result.simulated_s / result.wall_s)
-            if bus == "inproc":
-                cycles.extend(result.ecu_cycle_times_s)
-                end_to_end.append(result.simulated_s / total)
-        out[f"real_time_factor_{bus}"] = stats(factors)
+    factors, end_to_end, cycles = _lockstep_runs(_swd_config("inproc"), repeats)
+    out["real_time_factor_inproc"] = stats(factors)
+    out["real_time_factor_virtual"] = stats(_lockstep_runs(_swd_config("virtual"), repeats)[0])
     out["real_time_factor_inproc_with_setup_and_evaluation"] = stats(end_to_end)
-    filterpy_cfg = _swd_config("inproc")
-    estimator = dataclasses.replace(filterpy_cfg.calibration.estimator, kind="kf-filterpy")
-    filterpy_cfg = dataclasses.replace(
-        filterpy_cfg, calibration=dataclasses.replace(filterpy_cfg.calibration, estimator=estimator)
+    cfg = _swd_config("inproc")
+    estimator = dataclasses.replace(cfg.calibration.estimator, kind="kf-filterpy")
+    cfg = dataclasses.replace(
+        cfg, calibration=dataclasses.replace(cfg.calibration, estimator=estimator)
     )
-    filterpy_cycles: list[float] = []
-    factors = []
-    for _ in range(repeats):
-        result = run_lockstep(filterpy_cfg)
-        factors.append(result.simulated_s / result.wall_s)
-        filterpy_cycles.extend(result.ecu_cycle_times_s)
-    out["real_time_factor_inproc_filterpy_kf"] = stats(factors)
+    filterpy_factors, _, filterpy_cycles = _lockstep_runs(cfg, repeats)
+    out["real_time_factor_inproc_filterpy_kf"] = stats(filterpy_factors)
     direct = [direct_loop() for _ in range(repeats)]
     out["real_time_factor_direct_calls"] = stats(direct)
     out["bus_cost_ratio"] = statistics.median(direct) / out["real_time_factor_inproc"]["median"]

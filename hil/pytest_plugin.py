@@ -19,10 +19,11 @@ import os
 import threading
 import time
 from collections.abc import Iterator, Mapping
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pytest
+
+from .procfs import child_processes
 
 if TYPE_CHECKING:  # the plugin loads with every pytest run: the SIL only when a test asks
     import can
@@ -51,18 +52,8 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def _children() -> set[int]:
-    me = os.getpid()
-    out = set()
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                stat = Path(f"/proc/{entry}/stat").read_text()
-            except OSError:
-                continue
-            fields = stat.rsplit(")", 1)[1].split()
-            if int(fields[1]) == me and fields[0] != "Z":
-                out.add(int(entry))
-    return out
+    """This process's living (not zombie) children."""
+    return {pid for pid, state in child_processes(os.getpid()).items() if state != "Z"}
 
 
 def _virtual_channels() -> set[str]:

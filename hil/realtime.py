@@ -6,7 +6,7 @@ import gc
 import json
 import signal
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -43,15 +43,14 @@ class FrameTaker(Protocol):
     def on_frame(self, msg: can.Message, now: float) -> None: ...
 
 
-def next_deadline(nodes: Sequence[Node]) -> float | None:
-    """The earliest ``next_deadline_s()`` of the nodes that have one (clock time, s)."""
-    times = [
-        t
-        for node in nodes
-        if (method := getattr(node, "next_deadline_s", None)) is not None
-        and (t := method()) is not None
-    ]
-    return min(times, default=None)
+def deadline_sources(nodes: Sequence[Node]) -> list[Callable[[], float | None]]:
+    """The ``next_deadline_s`` methods of the nodes that have one."""
+    return [m for node in nodes if (m := getattr(node, "next_deadline_s", None)) is not None]
+
+
+def next_deadline(sources: Sequence[Callable[[], float | None]]) -> float | None:
+    """The earliest deadline the sources report (clock time, s), None if none has one."""
+    return min((t for source in sources if (t := source()) is not None), default=None)
 
 
 def run_realtime(
@@ -79,6 +78,7 @@ def run_realtime(
     gc.freeze()  # what exists now is never scanned again: shorter collector pauses
     clock = clock or RealTimeClock()
     next_tick = clock.now()
+    sources = deadline_sources(nodes) if spin else []
     while not stop.is_set():
         now = clock.now()
         if until_s is not None and now >= until_s:
@@ -87,7 +87,7 @@ def run_realtime(
             node.poll(now)
         if now >= next_tick:
             next_tick = (int(now / tick_s) + 1) * tick_s
-        due = next_deadline(nodes) if spin else None
+        due = next_deadline(sources)
         if wake_on is None:
             precise = due is not None and due <= next_tick + 1e-9
             clock.sleep_until(next_tick, SPIN_S if precise else 0.0)

@@ -159,8 +159,8 @@ class Sil:
         return self.trace.signal(message, signal)
 
     def last(self, message: str, signal: str) -> tuple[float, float] | None:
-        t, v = self.signal(message, signal)
-        return (float(t[-1]), float(v[-1])) if t.size else None
+        """(time, value) of the latest ``message.signal`` the ECU's side carried, or None."""
+        return self.trace.last(message, signal)
 
     # -- expectations --------------------------------------------------------------------
     def expect_signal(

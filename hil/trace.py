@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,8 @@ class Trace:
         self._rx = codec.receiver()
         self._times: dict[str, list[float]] = {}
         self._values: dict[str, list[dict[str, float]]] = {}
-        self._pending: list[tuple[can.Message, float]] = []
+        self._pending: deque[tuple[can.Message, float]] = deque()
+        """Frames not yet checked (a deque: a recorder thread may append while it is read)."""
         self.frames = 0
 
     def on_frame(self, msg: can.Message, now: float) -> None:
@@ -43,12 +45,11 @@ class Trace:
         return self._rx
 
     def _decode_pending(self) -> None:
-        if not self._pending:
-            return
-        pending, self._pending = self._pending, []
+        pending = self._pending
         rx, by_id = self._rx, self.codec.network.by_frame_id
         times, values = self._times, self._values
-        for msg, now in pending:
+        while pending:
+            msg, now = pending.popleft()
             status = rx.receive(msg, now)
             if status in _USABLE:
                 spec = by_id(msg.arbitration_id)
@@ -82,6 +83,15 @@ class Trace:
         self._decode_pending()
         values = self._values.get(message, [])
         return self.times(message), np.asarray([v[signal] for v in values], dtype=float)
+
+    def last(self, message: str, signal: str) -> tuple[float, float] | None:
+        """(time, value) of the latest accepted value of one signal; None before any."""
+        self.codec.network.message(message).cantools_message.get_signal_by_name(signal)
+        self._decode_pending()
+        values = self._values.get(message)
+        if not values:
+            return None
+        return self._times[message][-1], float(values[-1][signal])
 
     def counts(self) -> dict[str, dict[str, int]]:
         """Per message: frames accepted, frames lost (counter gaps) and rejected."""

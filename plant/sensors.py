@@ -30,23 +30,21 @@ class Sensor:
         self.high = high
         self._rng = random.Random(seed)  # a str seed is hashed with SHA-512: reproducible
         self._history: deque[tuple[float, float]] = deque()
-        self._latency = error.latency_s
-        self._bias = error.bias
-        self._noise = error.noise_std
 
     def measure(self, now: float, true_value: float) -> float:
+        error = self.error
         value = true_value
-        if self._latency > 0.0:
+        if error.latency_s > 0.0:
             history = self._history
             history.append((now, true_value))
-            due = now - self._latency
+            due = now - error.latency_s
             # keep the newest sample that is at least `latency` old at the front
             while len(history) > 1 and history[1][0] <= due + 1e-12:
                 history.popleft()
             value = history[0][1]
-        value += self._bias
-        if self._noise > 0.0:
-            value += self._rng.gauss(0.0, self._noise)
+        value += error.bias
+        if error.noise_std > 0.0:
+            value += self._rng.gauss(0.0, error.noise_std)
         value = min(max(value, self.low), self.high)
         res = self.resolution
         return round(value / res) * res

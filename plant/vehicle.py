@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
 from dbc.errors import ParameterError
 from dbc.paramfile import (
+    FILE_KEY,
     above_below,
     between,
     build,
@@ -110,7 +111,7 @@ class Vehicle:
     """One vehicle parameter set: every section and key is required."""
 
     name: str
-    body: Body
+    body: Body = field(metadata={FILE_KEY: "vehicle"})  # the file's [vehicle] table
     tires: Tires
     brakes: Brakes
     resistance: Resistance
@@ -141,17 +142,6 @@ class Vehicle:
         return dataclasses.replace(self, road=Road(mu=mu))
 
 
-@dataclass(frozen=True)
-class _VehicleFile:
-    vehicle: Body
-    tires: Tires
-    brakes: Brakes
-    resistance: Resistance
-    road: Road
-    hydraulics: Hydraulics
-    sensors: Sensors
-
-
 def available_vehicles() -> list[str]:
     """Names of the packaged parameter sets."""
     return packaged(VEHICLE_DIR)
@@ -166,14 +156,4 @@ def load_vehicle(name_or_path: str | Path) -> Vehicle:
     """Load a packaged vehicle by name or a TOML file by path, checking every key."""
     path = vehicle_path(name_or_path)
     data = read_toml(path)
-    parsed = build(_VehicleFile, data, str(path))
-    return Vehicle(
-        name=path.stem,
-        body=parsed.vehicle,
-        tires=parsed.tires,
-        brakes=parsed.brakes,
-        resistance=parsed.resistance,
-        road=parsed.road,
-        hydraulics=parsed.hydraulics,
-        sensors=parsed.sensors,
-    )
+    return build(Vehicle, data, str(path), given={"name": path.stem})

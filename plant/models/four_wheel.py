@@ -17,7 +17,7 @@ drives forwards only: when the car comes to rest it stays there.
 from __future__ import annotations
 
 import math
-from math import atan, atan2, cos, hypot, sin
+from math import atan2, cos, hypot, sin
 from typing import NamedTuple
 
 from ..vehicle import GRAVITY, Vehicle
@@ -104,64 +104,17 @@ class FourWheel:
 
     def forces(self, s: VehicleState, u: Inputs) -> WheelForces:
         """Loads, slips and tire forces (wheel frame) at state ``s`` — for checks and plots."""
-        rows, _ = self._evaluate(s, u)
+        rows: list[_WheelRow] = []
+        self._wheel_pass(s, u, 0.0, rows)
         cols = [tuple(row[k] for row in rows) for k in range(6)]
         return WheelForces(*cols)  # type: ignore[arg-type]
 
-    def _evaluate(self, s: VehicleState, u: Inputs) -> tuple[list[_WheelRow], float]:
-        """Per wheel (fz, fx, fy, alpha, kappa, mu, dFx/dκ, slip denominator); and δ."""
-        vx, vy, r = s.vx, s.vy, s.r
-        delta = u.steer_rad
-        cd, sd = cos(delta), sin(delta)
-        mus = u.mu or self.default_mu
-        fzs = self.loads(s.ax, s.ay)
-        radius = self.radius
-        omega = s.omega
-        pacejka = self.pacejka
-        sat = self.alpha_sat
-        shape, curvature = self.shape, self.curvature
-        slip_per_load = self.slip_per_load
-        cornering = self.cornering_per_load
-        rows: list[_WheelRow] = []
-        for i, (xi, yi) in enumerate(self.positions):
-            vxi = vx - r * yi
-            vyi = vy + r * xi
-            if i < 2:
-                vxw = vxi * cd + vyi * sd
-                vyw = vyi * cd - vxi * sd
-            else:
-                vxw, vyw = vxi, vyi
-            vden = abs(vxw)
-            if vden < V_EPS:
-                vden = V_EPS
-            alpha = atan2(-vyw, vden)
-            kappa = (omega[i] * radius - vxw) / vden
-            fz = fzs[i]
-            mu = mus[i]
-            limit = mu * fz
-            c_alpha = cornering[i] * fz
-            if pacejka:
-                fy0 = pacejka_lateral(alpha, c_alpha, limit, shape, curvature)
-            else:
-                fy0 = c_alpha * (sat if alpha > sat else -sat if alpha < -sat else alpha)
-            c_kappa = slip_per_load * fz
-            fx0 = c_kappa * kappa
-            mag = hypot(fx0, fy0)
-            if mag > limit:
-                scale = limit / mag
-                fx, fy = fx0 * scale, fy0 * scale
-                dfx = c_kappa * scale * (fy0 / mag) ** 2
-            else:
-                fx, fy, dfx = fx0, fy0, c_kappa
-            rows.append((fz, fx, fy, alpha, kappa, mu, dfx, vden))
-        return rows, delta
-
-    # -- integration -----------------------------------------------------------------------
-    def step(self, s: VehicleState, u: Inputs, dt: float) -> VehicleState:
-        """Advance by ``dt`` seconds (semi-implicit Euler; wheels linearly implicit).
-
-        The tire forces are :meth:`_evaluate`'s, computed in the same loop that sums them (one
-        pass, no intermediate rows: this runs 1000 times per simulated second).
+    def _wheel_pass(
+        self, s: VehicleState, u: Inputs, dt: float, rows: list[_WheelRow] | None = None
+    ) -> tuple[float, float, float, list[float], bool]:
+        """One pass over the wheels: tire forces, their sum on the body and the spin after
+        ``dt``. Returns (Fx, Fy, Mz on the body, new wheel speeds, any brake applied); with
+        ``rows``, appends each wheel's (fz, fx, fy, alpha, kappa, mu, dFx/dκ, slip denominator).
         """
         vx, vy, r = s.vx, s.vy, s.r
         delta = u.steer_rad
@@ -177,7 +130,7 @@ class FourWheel:
         omega_new = [0.0, 0.0, 0.0, 0.0]
         braking = False
         for i, (xi, yi) in enumerate(self.positions):
-            # -- tire forces (as in _evaluate) --
+            # -- tire forces --
             vxi = vx - r * yi
             vyi = vy + r * xi
             if i < 2:
@@ -193,13 +146,10 @@ class FourWheel:
             fz = fzs[i]
             limit = mus[i] * fz
             c_alpha = cornering[i] * fz
-            if not pacejka:
-                fy0 = c_alpha * (sat if alpha > sat else -sat if alpha < -sat else alpha)
-            elif limit > 0.0:  # pacejka_lateral, inline
-                ba = c_alpha / (shape * limit) * alpha
-                fy0 = limit * sin(shape * atan(ba - curvature * (ba - atan(ba))))
+            if pacejka:
+                fy0 = pacejka_lateral(alpha, c_alpha, limit, shape, curvature)
             else:
-                fy0 = 0.0
+                fy0 = c_alpha * (sat if alpha > sat else -sat if alpha < -sat else alpha)
             c_kappa = slip_per_load * fz
             fx0 = c_kappa * kappa
             mag = hypot(fx0, fy0)
@@ -209,6 +159,8 @@ class FourWheel:
                 dfx = c_kappa * scale * (fy0 / mag) ** 2
             else:
                 fx, fy, dfx = fx0, fy0, c_kappa
+            if rows is not None:
+                rows.append((fz, fx, fy, alpha, kappa, mus[i], dfx, vden))
             # -- body forces and wheel spin --
             if i < 2:
                 bx = fx * cd - fy * sd
@@ -226,6 +178,13 @@ class FourWheel:
             w = omega[i] + dt * rate / (1.0 + dt * stiff)
             if w > 0.0:  # a brake holds the wheel, never reverses it
                 omega_new[i] = w
+        return fx_body, fy_body, mz, omega_new, braking
+
+    # -- integration -----------------------------------------------------------------------
+    def step(self, s: VehicleState, u: Inputs, dt: float) -> VehicleState:
+        """Advance by ``dt`` seconds (semi-implicit Euler; wheels linearly implicit)."""
+        fx_body, fy_body, mz, omega_new, braking = self._wheel_pass(s, u, dt)
+        vx, vy, r = s.vx, s.vy, s.r
         resist = 0.0
         if vx > 0.0:
             resist = self.rolling + self.drag * vx * vx

@@ -12,41 +12,38 @@ import time
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import can
 import pytest
 
 from dbc import DBC_PATH, Codec
+from hil.procfs import child_processes, command_line, process_state
 
 ESPSIM = [sys.executable, "-m", "hil.cli"]
 
 
 def _children(pid: int) -> list[int]:
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                stat = Path(f"/proc/{entry}/stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.append(int(entry))
-    return out
+    return list(child_processes(pid))
 
 
 def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
+    state = process_state(pid)
+    return state is not None and state != "Z"
 
 
-def _cmdline(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-    except OSError:
-        return ""
+def _run_json(*args: str) -> dict[str, Any]:
+    """``espsim run ARGS --json --no-plot``; it must succeed; its JSON report."""
+    result = subprocess.run(
+        [*ESPSIM, "run", *args, "--json", "--no-plot"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    report: dict[str, Any] = json.loads(result.stdout)
+    return report
 
 
 @pytest.fixture
@@ -63,26 +60,7 @@ def bus_server() -> Iterator[int]:
 
 
 def test_run_over_the_bus_server(tmp_path: Path) -> None:
-    result = subprocess.run(
-        [
-            *ESPSIM,
-            "run",
-            "--scenario",
-            "step-steer",
-            "--duration",
-            "2.5",
-            "--out",
-            str(tmp_path),
-            "--json",
-            "--no-plot",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert result.returncode == 0, result.stderr
-    report = json.loads(result.stdout)
+    report = _run_json("--scenario", "step-steer", "--duration", "2.5", "--out", str(tmp_path))
     assert report["mode"] == "realtime"
     assert report["simulated_time_s"] == pytest.approx(2.5, abs=0.01)
     assert 2.4 < report["wall_time_s"] < 4.0
@@ -115,7 +93,7 @@ def test_a_killed_ecu_stops_the_run_cleanly(tmp_path: Path) -> None:
         deadline = time.time() + 30
         while ecu is None and time.time() < deadline:
             kids = _children(proc.pid)
-            ecu = next((k for k in kids if " ecu " in _cmdline(k)), None)
+            ecu = next((k for k in kids if " ecu " in command_line(k)), None)
             time.sleep(0.05)
         assert ecu is not None, "the ECU process never started"
         time.sleep(1.5)
@@ -220,13 +198,11 @@ def test_lockstep_and_real_time_agree(tmp_path: Path) -> None:
     made an input late enough to set a DTC is run again, once."""
     reports = {}
     for mode in ("lockstep", "realtime"):
-        args = [*ESPSIM, "run", "--out", str(tmp_path / mode), "--json", "--no-plot", "--seed", "5"]
+        args = ["--out", str(tmp_path / mode), "--seed", "5"]
         if mode == "lockstep":
             args.append("--lockstep")
         for attempt in range(2):  # a real-time run the scheduler disturbed is repeated once
-            result = subprocess.run(args, capture_output=True, text=True, timeout=120, check=False)
-            assert result.returncode == 0, result.stderr
-            report = json.loads(result.stdout)
+            report = _run_json(*args)
             if not report["ecu"]["dtcs"]:
                 break
             assert mode == "realtime", report["ecu"]["dtcs"]
@@ -252,30 +228,18 @@ def test_run_with_parameter_files_by_path(tmp_path: Path) -> None:
         (SCENARIO_DIR / "step-steer.toml", "manoeuvre.toml"),
     ):
         (tmp_path / name).write_text(src.read_text())
-    result = subprocess.run(
-        [
-            *ESPSIM,
-            "run",
-            "--vehicle",
-            str(tmp_path / "car.toml"),
-            "--calibration",
-            str(tmp_path / "ecu.toml"),
-            "--scenario",
-            str(tmp_path / "manoeuvre.toml"),
-            "--duration",
-            "1.5",
-            "--out",
-            str(tmp_path / "out"),
-            "--json",
-            "--no-plot",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
+    report = _run_json(
+        "--vehicle",
+        str(tmp_path / "car.toml"),
+        "--calibration",
+        str(tmp_path / "ecu.toml"),
+        "--scenario",
+        str(tmp_path / "manoeuvre.toml"),
+        "--duration",
+        "1.5",
+        "--out",
+        str(tmp_path / "out"),
     )
-    assert result.returncode == 0, result.stderr
-    report = json.loads(result.stdout)
     assert (report["vehicle"], report["calibration"], report["scenario"]) == (
         "car",
         "ecu",
@@ -327,7 +291,7 @@ def test_real_time_loop_hands_frames_to_the_node_as_they_arrive() -> None:
 
 def test_deadlines_and_spinning_sleep() -> None:
     from hil.clock import RealTimeClock
-    from hil.realtime import next_deadline
+    from hil.realtime import deadline_sources, next_deadline
 
     class At:
         def __init__(self, t: float | None) -> None:
@@ -341,9 +305,22 @@ def test_deadlines_and_spinning_sleep() -> None:
     class Plain:
         def poll(self, now: float) -> None: ...
 
-    assert next_deadline([Plain(), At(None)]) is None
-    assert next_deadline([At(0.5), Plain(), At(0.2), At(None)]) == 0.2
+    assert next_deadline(deadline_sources([Plain(), At(None)])) is None
+    assert next_deadline(deadline_sources([At(0.5), Plain(), At(0.2), At(None)])) == 0.2
     clock = RealTimeClock()
     target = clock.now() + 0.005
     late = clock.sleep_until(target, spin_s=0.002)
     assert clock.now() >= target and late >= 0.0
+
+
+def test_procfs_sees_a_child_its_state_and_command_line() -> None:
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)", "marker"])
+    try:
+        assert child.pid in child_processes(os.getpid())
+        assert process_state(child.pid) in {"R", "S", "D"}
+        assert command_line(child.pid).endswith("marker ")
+    finally:
+        child.kill()
+        child.wait()
+    assert process_state(child.pid) is None
+    assert child.pid not in child_processes(os.getpid())
