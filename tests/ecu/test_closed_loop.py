@@ -47,8 +47,8 @@ def test_no_intervention_in_a_gentle_lane_change_on_a_dry_road() -> None:
         assert states == {EspState.READY}, (calibration, states)
         assert max(rig.trace.brake_max) == 0.0
         assert not any(o.request_active for o in rig.trace.ecu)
-        peak_ay = max(abs(s) for s in (rig.plant.sim.state.ay,))
-        assert peak_ay < 4.0
+        peak_ay = max(abs(a) for a in rig.trace.ay)  # every plant step
+        assert 0.5 < peak_ay < 4.0, (calibration, peak_ay)
 
 
 def test_kalman_filter_converges_from_a_wrong_initial_state() -> None:

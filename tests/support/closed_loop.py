@@ -20,6 +20,7 @@ class Trace:
     t: list[float] = field(default_factory=list)
     beta: list[float] = field(default_factory=list)
     r: list[float] = field(default_factory=list)
+    ay: list[float] = field(default_factory=list)
     brake_max: list[float] = field(default_factory=list)
     ecu_t: list[float] = field(default_factory=list)
     ecu: list[EspOutputs] = field(default_factory=list)
@@ -69,6 +70,7 @@ def closed_loop(
             trace.t.append(t)
             trace.beta.append(s.side_slip)
             trace.r.append(s.r)
+            trace.ay.append(s.ay)
             trace.brake_max.append(max(u.brake_bar))
 
         sil.sim.on_step = on_step
