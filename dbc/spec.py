@@ -17,6 +17,13 @@ TIMEOUT_CYCLES = 3
 """Default receive timeout, in cycle times."""
 
 
+def raw_bounds(length: int, is_signed: bool) -> tuple[int, int]:
+    """Smallest and largest raw value ``length`` bits hold (two's complement when signed)."""
+    if is_signed:
+        return -(1 << (length - 1)), (1 << (length - 1)) - 1
+    return 0, (1 << length) - 1
+
+
 @dataclass(frozen=True, slots=True)
 class SignalSpec:
     """One payload signal: physical limits, scaling and named values."""
@@ -38,12 +45,12 @@ class SignalSpec:
     @property
     def raw_min(self) -> int:
         """Smallest raw value the signal's bits can hold."""
-        return -(1 << (self.length - 1)) if self.is_signed else 0
+        return raw_bounds(self.length, self.is_signed)[0]
 
     @property
     def raw_max(self) -> int:
         """Largest raw value the signal's bits can hold."""
-        return (1 << (self.length - 1)) - 1 if self.is_signed else (1 << self.length) - 1
+        return raw_bounds(self.length, self.is_signed)[1]
 
     def to_physical(self, raw: int) -> float:
         """Physical value of a raw value (factor and offset applied)."""
@@ -235,8 +242,7 @@ def _signal_spec(sig: Signal) -> SignalSpec:
     if sig.is_float:
         raise NetworkDefinitionError(f"{sig.name}: float signals are not supported")
     scale, offset = float(sig.scale), float(sig.offset)
-    raw_lo = -(1 << (sig.length - 1)) if sig.is_signed else 0
-    raw_hi = (1 << (sig.length - 1)) - 1 if sig.is_signed else (1 << sig.length) - 1
+    raw_lo, raw_hi = raw_bounds(sig.length, sig.is_signed)
     ends = (raw_lo * scale + offset, raw_hi * scale + offset)
     minimum = float(sig.minimum) if sig.minimum is not None else min(ends)
     maximum = float(sig.maximum) if sig.maximum is not None else max(ends)

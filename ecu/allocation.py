@@ -70,7 +70,8 @@ def allocate(
     share_front = cal.oversteer_front_share if oversteer else 1.0 - cal.understeer_rear_share
     loads = wheel_loads(vehicle, ax, ay)
     sign = 1.0 if mz > 0 else -1.0
-    levers = [yaw_levers(vehicle, delta)[w] * sign for w in (front, rear)]
+    all_levers = yaw_levers(vehicle, delta)
+    levers = [all_levers[front] * sign, all_levers[rear] * sign]
     caps = [
         mu * loads[front] * (1.0 if oversteer else 1.0 - cal.lateral_reserve),
         mu * loads[rear] * (1.0 - cal.lateral_reserve),

@@ -35,6 +35,15 @@ class Bicycle:
             vehicle.rear_axle_cornering_stiffness_n_per_rad * stiffness_scale,
         )
 
+    @property
+    def understeer_gradient(self) -> float:
+        """Kus = m (b Cr − a Cf) / (L Cf Cr), rad per m/s²."""
+        return (
+            self.mass
+            * (self.b * self.cr - self.a * self.cf)
+            / ((self.a + self.b) * self.cf * self.cr)
+        )
+
     def matrices(self, vx: float) -> tuple[Mat2, Vec2, Vec2]:
         """A, B_δ, B_M at speed ``vx`` (m/s)."""
         m, iz, a, b, cf, cr = self.mass, self.iz, self.a, self.b, self.cf, self.cr

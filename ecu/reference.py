@@ -68,9 +68,7 @@ class Target(NamedTuple):
 
 def target(model: Bicycle, vx: float, delta: float, mu: float, cal: ReferenceCal) -> Target:
     """The bounded reference at speed ``vx`` (m/s) and road-wheel angle ``delta`` (rad)."""
-    length = model.a + model.b
-    kus = model.mass * (model.b * model.cr - model.a * model.cf) / (length * model.cf * model.cr)
-    r_des = desired_yaw_rate(vx, delta, length, kus)
+    r_des = desired_yaw_rate(vx, delta, model.a + model.b, model.understeer_gradient)
     limit = yaw_rate_limit(mu, vx, cal.friction_limit_factor)
     r_ref = max(-limit, min(limit, r_des))
     beta_max = side_slip_limit(mu, cal.side_slip_gain)

@@ -15,11 +15,6 @@ def kph_to_mps(kph: float) -> float:
     return kph / 3.6
 
 
-def understeer_gradient(vehicle: Vehicle) -> float:
-    """Kus = m (b Cr − a Cf) / (L Cf Cr), rad per m/s²; > 0 understeer, < 0 oversteer."""
-    return vehicle.understeer_gradient
-
-
 def characteristic_speed(vehicle: Vehicle) -> float | None:
     """√(L / Kus) for an understeering vehicle (the speed of highest yaw-rate gain), m/s."""
     k = vehicle.understeer_gradient

@@ -12,6 +12,7 @@ import math
 
 from ..vehicle import Vehicle
 from .state import Inputs, VehicleState
+from .tires import bilinear_lateral
 
 Matrix2 = tuple[tuple[float, float], tuple[float, float]]
 
@@ -125,4 +126,4 @@ class BilinearBicycle(LinearBicycle):
 
     def axle_forces(self, alpha_f: float, alpha_r: float) -> tuple[float, float]:
         s = self.alpha_sat
-        return self.cf * max(-s, min(s, alpha_f)), self.cr * max(-s, min(s, alpha_r))
+        return bilinear_lateral(alpha_f, self.cf, s), bilinear_lateral(alpha_r, self.cr, s)

@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 from ..vehicle import GRAVITY, Vehicle
 from .state import Inputs, VehicleState, Wheels
-from .tires import pacejka_lateral
+from .tires import bilinear_lateral, pacejka_lateral
 
 V_EPS = 0.5
 """m/s: the smallest speed slips are divided by."""
@@ -30,8 +30,8 @@ V_STOP = 0.05
 """m/s: below this, with brakes applied and no steering drive, the car is at rest."""
 
 
-_WheelRow = tuple[float, float, float, float, float, float, float, float]
-"""fz, fx, fy, alpha, kappa, mu, dFx/dκ, slip denominator of one wheel."""
+_WheelRow = tuple[float, float, float, float, float, float]
+"""fz, fx, fy, alpha, kappa, mu of one wheel."""
 
 
 class WheelForces(NamedTuple):
@@ -106,15 +106,14 @@ class FourWheel:
         """Loads, slips and tire forces (wheel frame) at state ``s`` — for checks and plots."""
         rows: list[_WheelRow] = []
         self._wheel_pass(s, u, 0.0, rows)
-        cols = [tuple(row[k] for row in rows) for k in range(6)]
-        return WheelForces(*cols)  # type: ignore[arg-type]
+        return WheelForces(*(tuple(c) for c in zip(*rows, strict=True)))  # type: ignore[arg-type]
 
     def _wheel_pass(
         self, s: VehicleState, u: Inputs, dt: float, rows: list[_WheelRow] | None = None
     ) -> tuple[float, float, float, list[float], bool]:
         """One pass over the wheels: tire forces, their sum on the body and the spin after
         ``dt``. Returns (Fx, Fy, Mz on the body, new wheel speeds, any brake applied); with
-        ``rows``, appends each wheel's (fz, fx, fy, alpha, kappa, mu, dFx/dκ, slip denominator).
+        ``rows``, appends each wheel's (fz, fx, fy, alpha, kappa, mu).
         """
         vx, vy, r = s.vx, s.vy, s.r
         delta = u.steer_rad
@@ -149,7 +148,7 @@ class FourWheel:
             if pacejka:
                 fy0 = pacejka_lateral(alpha, c_alpha, limit, shape, curvature)
             else:
-                fy0 = c_alpha * (sat if alpha > sat else -sat if alpha < -sat else alpha)
+                fy0 = bilinear_lateral(alpha, c_alpha, sat)
             c_kappa = slip_per_load * fz
             fx0 = c_kappa * kappa
             mag = hypot(fx0, fy0)
@@ -160,7 +159,7 @@ class FourWheel:
             else:
                 fx, fy, dfx = fx0, fy0, c_kappa
             if rows is not None:
-                rows.append((fz, fx, fy, alpha, kappa, mus[i], dfx, vden))
+                rows.append((fz, fx, fy, alpha, kappa, mus[i]))
             # -- body forces and wheel spin --
             if i < 2:
                 bx = fx * cd - fy * sd

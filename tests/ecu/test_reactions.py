@@ -59,11 +59,6 @@ VALUE_CASES: list[tuple[str, str, str, float | None, str | None]] = [
 ]
 
 
-def _trace_states(sil: Sil) -> list[tuple[float, EspState, tuple[float, ...], bool]]:
-    t, state = sil.signal("ESP_Status", "ESP_State")
-    return [(float(a), EspState(int(b)), (), False) for a, b in zip(t, state, strict=True)]
-
-
 def _inject_comm(faults: Faults, kind: str, message: str, node: str) -> None:
     if kind == "bus_off":
         faults.bus_off(node, start=T_FAIL)

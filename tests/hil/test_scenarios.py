@@ -14,6 +14,7 @@ from ecu.calibration import load_calibration
 from hil.evaluation import fmvss126, reference_amplitude, step_response
 from hil.run import RunConfig, metrics, run_lockstep
 from hil.scenario import SCENARIO_DIR, available_scenarios, load_scenario
+from plant.driver import SineWithDwell
 from plant.vehicle import load_vehicle
 
 SEDAN = load_vehicle("sedan")
@@ -57,12 +58,7 @@ def test_sis_finds_a_like_the_reference_amplitude() -> None:
 
 def _synthetic_swd(recovers: bool) -> dict[str, object]:
     t = np.arange(0, 6, 0.01)
-    swa = np.array([0.0 if x < 1 else 100 * math.sin(2 * math.pi * 0.7 * (x - 1)) for x in t])
-    quarter3 = 1 + 0.75 / 0.7
-    swa[(t > quarter3) & (t <= quarter3 + 0.5)] = -100.0
-    tail = t > quarter3 + 0.5
-    swa[tail] = np.array([100 * math.sin(2 * math.pi * 0.7 * (x - 1.5)) for x in t[tail]])
-    swa[t > 1 + 1 / 0.7 + 0.5] = 0.0
+    swa = np.array([SineWithDwell(100.0)(x) for x in t])  # 0.7 Hz, 0.5 s dwell, from t = 1 s
     yaw = np.interp(t, [0, 1.3, 1.7, 2.3, 3.0, 6], [0, 20, 0, -30, -30, -30])
     if recovers:
         yaw = np.where(t > 3.0, -30 * np.exp(-(t - 3.0) * 4), yaw)
