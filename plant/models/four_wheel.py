@@ -106,7 +106,7 @@ class FourWheel:
         """Loads, slips and tire forces (wheel frame) at state ``s`` — for checks and plots."""
         rows: list[_WheelRow] = []
         self._wheel_pass(s, u, 0.0, rows)
-        return WheelForces(*(tuple(c) for c in zip(*rows, strict=True)))  # type: ignore[arg-type]
+        return WheelForces(*(tuple(c) for c in zip(*rows, strict=True)))
 
     def _wheel_pass(
         self, s: VehicleState, u: Inputs, dt: float, rows: list[_WheelRow] | None = None
