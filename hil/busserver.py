@@ -95,7 +95,7 @@ class ChannelStats:
 
 @dataclass(order=True)
 class _Pending:
-    priority: tuple[int, int]
+    priority: tuple[int, int, int]
     seq: int
     arbitration_id: int = field(compare=False)
     extended: bool = field(compare=False)
@@ -121,9 +121,9 @@ class _BusModel:
         self, arbitration_id: int, extended: bool, data: bytes, sender: Client, now: float
     ) -> None:
         # dominant bits win: lower ID first; a standard frame beats an extended one with the
-        # same 11-bit base ID
+        # same 11-bit base ID; extended frames with the same base go by their 18-bit extension
         base = arbitration_id >> 18 if extended else arbitration_id
-        priority = (base, 1 if extended else 0)
+        priority = (base, 1 if extended else 0, arbitration_id)
         self.seq += 1
         heapq.heappush(
             self.queue, _Pending(priority, self.seq, arbitration_id, extended, data, sender, now)
@@ -159,6 +159,9 @@ class BusServer:
         self._models: dict[str, _BusModel] = {}
         self.dropped_clients: list[dict[str, Any]] = []
         self._stop = threading.Event()
+        self._lock = threading.Lock()
+        """Held while the server thread handles events, and by calls from other threads
+        (``stats``, ``inject_errors``) that read or change the same tables."""
         self._thread: threading.Thread | None = None
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
@@ -201,10 +204,15 @@ class BusServer:
     def inject_errors(self, channel: str, count: int = 1) -> None:
         """Corrupt the next ``count`` frames on ``channel`` (bus model only): each becomes an
         error frame and is sent again."""
-        self._model(channel).forced_errors += count
+        with self._lock:
+            self._model(channel).forced_errors += count
 
     def stats(self) -> dict[str, Any]:
         """Frames in and out per channel and per client, bus load, dropped clients."""
+        with self._lock:
+            return self._stats()
+
+    def _stats(self) -> dict[str, Any]:
         return {
             "channels": {
                 name: {
@@ -230,26 +238,33 @@ class BusServer:
     # -- the loop -----------------------------------------------------------------------------
     def serve_forever(self) -> None:
         while not self._stop.is_set():
-            timeout = self._next_timeout()
-            for key, events in self._selector.select(timeout):
-                if key.data is None:
-                    self._accept()
-                elif key.data == "wake":
-                    with contextlib.suppress(OSError):
-                        self._wake_r.recv(64)
-                else:
-                    client: Client = key.data
-                    if client.sock.fileno() < 0:
-                        continue
-                    if events & selectors.EVENT_READ:
-                        self._read(client)
-                    if events & selectors.EVENT_WRITE and client.number in self._clients:
-                        self._flush(client)
-            if self._models:
-                self._advance_models(time.time())
-            for client in list(self._clients.values()):
-                if client.outbuf:
+            with self._lock:
+                timeout = self._next_timeout()
+            ready = self._selector.select(timeout)
+            with self._lock:
+                self._handle(ready)
+
+    def _handle(self, ready: list[tuple[selectors.SelectorKey, int]]) -> None:
+        """One round of the loop: the ready sockets, the bus models, pending output."""
+        for key, events in ready:
+            if key.data is None:
+                self._accept()
+            elif key.data == "wake":
+                with contextlib.suppress(OSError):
+                    self._wake_r.recv(64)
+            else:
+                client: Client = key.data
+                if client.sock.fileno() < 0:
+                    continue
+                if events & selectors.EVENT_READ:
+                    self._read(client)
+                if events & selectors.EVENT_WRITE and client.number in self._clients:
                     self._flush(client)
+        if self._models:
+            self._advance_models(time.time())
+        for client in list(self._clients.values()):
+            if client.outbuf:
+                self._flush(client)
 
     def _next_timeout(self) -> float | None:
         if not self._models:

@@ -52,7 +52,8 @@ class Child:
     def __init__(self, name: str, args: list[str], work: Path) -> None:
         self.name = name
         self.stderr_path = work / f"{name}.stderr.txt"
-        self._stderr: IO[bytes] = self.stderr_path.open("wb")
+        # appended: a restarted process keeps what the killed one wrote
+        self._stderr: IO[bytes] = self.stderr_path.open("ab")
         self.started = time.monotonic()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "hil.cli", *args],
@@ -65,41 +66,35 @@ class Child:
 
     def line_waiter(self, prefix: str) -> threading.Event:
         """An event set when stdout shows a line starting with ``prefix``."""
-        seen = threading.Event()
-
-        def reader() -> None:
-            assert self.proc.stdout is not None
-            for line in self.proc.stdout:
-                if line.startswith(prefix):
-                    seen.set()
-                    return
-
-        threading.Thread(target=reader, daemon=True).start()
-        return seen
+        return self._watch(prefix)[0]
 
     def wait_line(self, prefix: str, timeout: float = STARTUP_TIMEOUT_S) -> str:
         """Read stdout until a line starting with ``prefix``; the child dying is an error."""
-        assert self.proc.stdout is not None
-        deadline = time.monotonic() + timeout
-        result: list[str] = []
-
-        def reader() -> None:
-            assert self.proc.stdout is not None
-            for line in self.proc.stdout:
-                if line.startswith(prefix):
-                    result.append(line.strip())
-                    return
-
-        thread = threading.Thread(target=reader, daemon=True)
-        thread.start()
-        thread.join(max(0.0, deadline - time.monotonic()))
-        if result:
-            return result[0]
+        seen, line = self._watch(prefix)
+        if seen.wait(timeout):
+            return line[0]
         if self.proc.poll() is not None:
             raise self.died()
         raise ChildDiedError(
             f"the {self.name} process did not start within {timeout:g} s{self._tail()}"
         )
+
+    def _watch(self, prefix: str) -> tuple[threading.Event, list[str]]:
+        """A reader thread on stdout: the event is set, and the line stored, when a line
+        starting with ``prefix`` comes."""
+        seen = threading.Event()
+        found: list[str] = []
+
+        def reader() -> None:
+            assert self.proc.stdout is not None
+            for line in self.proc.stdout:
+                if line.startswith(prefix):
+                    found.append(line.strip())
+                    seen.set()
+                    return
+
+        threading.Thread(target=reader, daemon=True).start()
+        return seen, found
 
     def died(self) -> ChildDiedError:
         code = self.proc.returncode
@@ -112,8 +107,7 @@ class Child:
         return ChildDiedError(f"the {self.name} process {how} after {age:.1f} s{self._tail()}")
 
     def _tail(self) -> str:
-        self._stderr.flush()
-        try:
+        try:  # the child writes the file itself; this process never does
             lines = self.stderr_path.read_text(errors="replace").strip().splitlines()
         except OSError:
             lines = []

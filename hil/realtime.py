@@ -77,7 +77,7 @@ def run_realtime(
     gc.collect()
     gc.freeze()  # what exists now is never scanned again: shorter collector pauses
     clock = clock or RealTimeClock()
-    next_tick = clock.now()
+    now = next_tick = clock.now()
     sources = deadline_sources(nodes) if spin else []
     while not stop.is_set():
         now = clock.now()

@@ -7,6 +7,7 @@ and a table of the manoeuvre's own parameters. Each kind knows how to drive the 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Callable
@@ -140,6 +141,17 @@ class Maneuver:
     driver: Callable[[Scenario, Vehicle], DriverInput]
     evaluate: Callable[[Scenario, Trace, TruthTrace | None, Vehicle], dict[str, Any]]
     description: str
+
+
+def on_road(
+    scenario: Scenario, vehicle: Vehicle, mu: float | None = None
+) -> tuple[Scenario, Vehicle]:
+    """The scenario and the vehicle on the road friction that applies: ``mu`` (the user's
+    choice) over the scenario's over the vehicle's own."""
+    mu = mu if mu is not None else scenario.mu
+    if mu is None:
+        return scenario, vehicle
+    return dataclasses.replace(scenario, mu=mu), vehicle.with_mu(mu)
 
 
 def _speed(s: Scenario) -> float:

@@ -29,7 +29,7 @@ from .faults import FaultInjector
 from .gateway import Gateway
 from .lockstep import LockstepRunner, unique_channel
 from .run import Recorder
-from .scenario import load_scenario
+from .scenario import load_scenario, on_road
 from .trace import Trace
 
 STATES = {s.name.capitalize(): s for s in EspState}
@@ -76,11 +76,8 @@ class Sil:
         if self._started:
             return self
         cfg = self.config
-        scenario = load_scenario(cfg.scenario)
         vehicle = cfg.vehicle if isinstance(cfg.vehicle, Vehicle) else load_vehicle(cfg.vehicle)
-        mu = cfg.mu if cfg.mu is not None else scenario.mu
-        if mu is not None:
-            vehicle = vehicle.with_mu(mu)
+        scenario, vehicle = on_road(load_scenario(cfg.scenario), vehicle, cfg.mu)
         self.vehicle = vehicle
         self.scenario = scenario
         driver = cfg.driver or scenario.driver(vehicle)

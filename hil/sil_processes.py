@@ -206,8 +206,8 @@ class ProcessSil(Sil):
             if child is None or start < 0:  # start < 0: this kill is over
                 continue
             if now >= start and not self._dead.get(name):
+                self._dead[name] = True  # first: a supervisor check in between must not fail
                 child.proc.kill()
-                self._dead[name] = True
             restart_at = None if duration is None else start + duration
             if restart_at is not None and now >= restart_at and self._dead.get(name):
                 child.stop()

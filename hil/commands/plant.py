@@ -63,18 +63,14 @@ def run(args: argparse.Namespace) -> int:
     from hil.buses import open_bus
     from hil.clock import RealTimeClock
     from hil.realtime import announce, run_realtime, stop_on_signals, write_json
-    from hil.scenario import load_scenario
+    from hil.scenario import load_scenario, on_road
     from hil.trace import TruthTrace
     from plant.node import PlantNode
     from plant.simulation import PlantSimulation
     from plant.vehicle import load_vehicle
 
     stop = stop_on_signals()
-    scenario = load_scenario(args.scenario)
-    vehicle = load_vehicle(args.vehicle)
-    mu = args.mu if args.mu is not None else scenario.mu
-    if mu is not None:
-        vehicle = vehicle.with_mu(mu)
+    scenario, vehicle = on_road(load_scenario(args.scenario), load_vehicle(args.vehicle), args.mu)
     driver = scenario.driver(vehicle)
     sim = PlantSimulation(vehicle, driver)
     truth = TruthTrace()

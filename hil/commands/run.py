@@ -79,14 +79,10 @@ def build_config(args: argparse.Namespace) -> Any:
     from dbc.errors import ParameterError
     from ecu.calibration import available_calibrations, load_calibration
     from hil.run import RunConfig
-    from hil.scenario import load_scenario
+    from hil.scenario import load_scenario, on_road
     from plant.vehicle import load_vehicle
 
-    scenario = load_scenario(args.scenario)
-    vehicle = load_vehicle(args.vehicle)
-    mu = args.mu if args.mu is not None else scenario.mu
-    if mu is not None:
-        vehicle = vehicle.with_mu(mu)
+    scenario, vehicle = on_road(load_scenario(args.scenario), load_vehicle(args.vehicle), args.mu)
     calibration_name = args.calibration
     if calibration_name is None:
         if vehicle.name not in available_calibrations():

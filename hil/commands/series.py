@@ -6,7 +6,10 @@ import argparse
 import dataclasses
 import json
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from hil.scenario import Scenario
 
 
 def add_subparser(subparsers: Any) -> None:
@@ -45,6 +48,19 @@ def amplitudes(a_ref: float, max_a: float | None = None) -> list[tuple[float, fl
     return out
 
 
+def series_scenario(base: Scenario, k: float, direction: str, top_deg: float) -> Scenario:
+    """The sine with dwell at ``k`` × A, first towards ``direction``, at most ``top_deg``.
+    Given as a multiple of A, so the evaluation knows A (the 1.83 m displacement from 5 A)."""
+    params = dataclasses.replace(
+        base.params,
+        amplitude_deg=None,
+        amplitude_a=k,
+        direction=direction,
+        max_amplitude_deg=top_deg,
+    )
+    return dataclasses.replace(base, params=params)
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -64,17 +80,11 @@ def run(args: argparse.Namespace) -> int:
     jobs = [
         (k, deg, d, esp) for k, deg in steps for d in ("left", "right") for esp in (False, True)
     ]
+    top = max(deg for _, deg in steps) if steps else 0.0
     for k, deg, direction, esp in tqdm(
         jobs, desc="sine with dwell", unit="run", file=sys.stderr, disable=None
     ):
-        params = dataclasses.replace(
-            base.params,
-            amplitude_deg=deg,
-            amplitude_a=None,
-            direction=direction,
-            max_amplitude_deg=300.0,
-        )
-        scenario = dataclasses.replace(base, params=params)
+        scenario = series_scenario(base, k, direction, top)
         cfg = RunConfig(scenario, vehicle, calibration, esp=esp, seed=args.seed)
         report = metrics(cfg, run_lockstep(cfg))
         m = report["metrics"]
@@ -127,9 +137,13 @@ def print_table(summary: dict[str, Any]) -> None:
     for off, on in zip(runs[0::2], runs[1::2], strict=True):
 
         def cell(r: dict[str, Any]) -> str:
+            def num(key: str, width: int) -> str:  # null in the JSON: infinite or not measured
+                v = r[key]
+                return f"{v:{width}.2f}" if v is not None else f"{'-':>{width}}"
+
             return (
-                f"{r['yaw_rate_ratio_1s']:6.2f} / {r['yaw_rate_ratio_1_75s']:5.2f}, "
-                f"{r['lateral_displacement_m']:4.2f} m"
+                f"{num('yaw_rate_ratio_1s', 6)} / {num('yaw_rate_ratio_1_75s', 5)}, "
+                f"{num('lateral_displacement_m', 4)} m"
             )
 
         amp = f"{off['amplitude_a']:.1f} A {off['amplitude_deg']:5.1f}°"

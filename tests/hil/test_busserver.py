@@ -253,3 +253,19 @@ def test_injected_error_frame_and_retransmission() -> None:
         finally:
             a.shutdown()
             b.shutdown()
+
+
+def test_arbitration_order_of_standard_and_extended_frames() -> None:
+    """Lowest ID first; a standard frame beats extended ones with its 11-bit base, and those
+    go by their full 29-bit identifier, not by arrival."""
+    import heapq
+    import random
+
+    from hil.busserver import _BusModel
+
+    model = _BusModel(500_000, 0.0, random.Random(0))
+    arrivals = [(0x12345678, True), (0x123FFFFF, True), (0x48D, False), (0x12340000, True)]
+    for frame_id, extended in arrivals:
+        model.push(frame_id, extended, b"", None, 0.0)  # type: ignore[arg-type]
+    order = [heapq.heappop(model.queue).arbitration_id for _ in arrivals]
+    assert order == [0x48D, 0x12340000, 0x12345678, 0x123FFFFF]

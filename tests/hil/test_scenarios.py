@@ -150,3 +150,38 @@ def test_other_cut_short_scenarios_say_why() -> None:
     assert "did not pass the last lane" in report["metrics"]["reason"]
     step = RunConfig(load_scenario("step-steer"), SEDAN, SEDAN_CAL, duration_s=0.5)
     assert metrics(step, run_lockstep(step))["metrics"] == {"reason": "no steering step"}
+
+
+def test_series_runs_know_a_so_the_displacement_is_required_from_5_a() -> None:
+    from hil.commands.series import series_scenario
+
+    base = load_scenario("sine-with-dwell")
+    a_ref = base.amplitude_deg(SEDAN)[1]
+    assert a_ref is not None
+    for k, required in ((4.5, False), (5.0, True)):
+        scenario = series_scenario(base, k, "right", 300.0)
+        amplitude, a = scenario.amplitude_deg(SEDAN)
+        assert a == a_ref and amplitude == pytest.approx(k * a_ref)
+        t = np.arange(0, 6, 0.01)
+        swa = np.array([scenario.driver(SEDAN).steering_wheel_deg(x) for x in t])
+        assert swa.min() == pytest.approx(-k * a_ref, rel=1e-3)  # right first
+        result = fmvss126(t, swa, np.zeros_like(t), t, np.zeros_like(t), amplitude, a)
+        assert result["displacement_required"] is required
+
+
+def test_the_users_friction_beats_the_scenarios(tmp_path: Path) -> None:
+    from hil.scenario import on_road
+
+    path = tmp_path / "icy.toml"
+    path.write_text(
+        (SCENARIO_DIR / "step-steer.toml")
+        .read_text()
+        .replace('maneuver = "step-steer"', 'maneuver = "step-steer"\nmu = 0.3')
+    )
+    icy = load_scenario(path)
+    scenario, vehicle = on_road(icy, SEDAN, 0.6)  # --mu 0.6
+    assert vehicle.road.mu == 0.6 and scenario.driver(vehicle).mu(2.0) == (0.6,) * 4
+    scenario, vehicle = on_road(icy, SEDAN)  # the scenario's own
+    assert vehicle.road.mu == 0.3 and scenario.driver(vehicle).mu(2.0) == (0.3,) * 4
+    scenario, vehicle = on_road(load_scenario("step-steer"), SEDAN)  # the vehicle's
+    assert vehicle.road.mu == SEDAN.road.mu and scenario.driver(vehicle).mu(2.0) is None
