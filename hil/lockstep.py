@@ -66,6 +66,7 @@ class LockstepRunner:
     def __init__(self, nodes: Sequence[Node], clock: SteppedClock | None = None) -> None:
         self.nodes = list(nodes)
         self.clock = clock or SteppedClock()
+        self._frozen = False
 
     def run(
         self,
@@ -76,8 +77,10 @@ class LockstepRunner:
         """Run ``duration_s`` simulated seconds (or until ``until(now)``); returns the end time."""
         clock = self.clock
         ticks = round(duration_s / clock.tick_s)
-        gc.collect()
-        gc.freeze()  # the collector then skips everything made before the run: no long pauses
+        if not self._frozen:  # once: a test that runs 1 ms at a time must not collect each time
+            gc.collect()
+            gc.freeze()  # the collector then skips everything made before the run: no long pauses
+            self._frozen = True
         now = clock.now()
         for node in self.nodes:
             node.poll(now)

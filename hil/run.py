@@ -124,8 +124,6 @@ def run_lockstep(cfg: RunConfig) -> RunResult:
             plant = PlantNode(plant_bus, codec, sim, seed=cfg.seed)
             ecu = EcuNode(ecu_bus, codec, cfg.calibration, enabled=cfg.esp)
             recorder = Recorder(probe, trace, writer)
-            for bus in (plant_bus, ecu_bus, probe):
-                bus.channel_info = "vcan0"
             start = time.perf_counter()
             LockstepRunner([plant, ecu, recorder]).run(cfg.duration)
             wall = time.perf_counter() - start
