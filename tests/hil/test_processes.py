@@ -324,3 +324,14 @@ def test_procfs_sees_a_child_its_state_and_command_line() -> None:
         child.wait()
     assert process_state(child.pid) is None
     assert child.pid not in child_processes(os.getpid())
+
+
+def test_a_stopped_childs_death_is_explained_with_its_stderr(tmp_path: Path) -> None:
+    from hil.processes import Child
+
+    child = Child("ecu", ["no-such-command"], tmp_path)
+    child.proc.wait(30)
+    child.stop()  # closes this side of its stderr file
+    text = str(child.died())
+    assert "the ecu process exited with code 2" in text
+    assert "invalid choice" in text  # argparse's message, from the child's stderr
