@@ -69,7 +69,8 @@ class Client:
     outbuf: bytearray = field(default_factory=bytearray)
     frames_in: int = 0
     frames_out: int = 0
-    connected_at: float = field(default_factory=time.monotonic)
+    writing: bool = False
+    """Registered for write readiness (output waiting)."""
 
     @property
     def name(self) -> str:
@@ -366,12 +367,7 @@ class BusServer:
             raise ProtocolError("malformed send command") from None
         extended = len(ident) != 3
         limit = 0x1FFFFFFF if extended else 0x7FF
-        if (
-            arbitration_id > limit
-            or not 0 <= dlc <= 8
-            or len(data) != dlc
-            or any(b > 0xFF for b in data)
-        ):
+        if arbitration_id > limit or not 0 <= dlc <= 8 or len(data) != dlc:
             raise ProtocolError(f"invalid frame {ident!r} dlc {dlc} with {len(data)} bytes")
         client.frames_in += 1
         assert client.channel is not None
@@ -488,9 +484,12 @@ class BusServer:
         if len(client.outbuf) > self.max_backlog:
             self._drop(client, f"stalled: {len(client.outbuf)} bytes not read")
             return
-        events = selectors.EVENT_READ | (selectors.EVENT_WRITE if client.outbuf else 0)
-        with contextlib.suppress(KeyError, ValueError):
-            self._selector.modify(client.sock, events, client)
+        writing = bool(client.outbuf)
+        if writing != client.writing:  # a system call: only when the interest changes
+            client.writing = writing
+            events = selectors.EVENT_READ | (selectors.EVENT_WRITE if writing else 0)
+            with contextlib.suppress(KeyError, ValueError):
+                self._selector.modify(client.sock, events, client)
 
     def _drop(self, client: Client, reason: str, quiet: bool = False) -> None:
         if client.number not in self._clients:

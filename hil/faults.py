@@ -10,6 +10,7 @@ valid counter repeated).
 
 from __future__ import annotations
 
+import functools
 import random
 from dataclasses import dataclass, field
 from typing import Any, cast
@@ -17,7 +18,10 @@ from typing import Any, cast
 import can
 
 from dbc import Codec
+from dbc.e2e import COUNTER_BYTE, COUNTER_MASK
 from dbc.raw import frame, with_bit_flipped, with_crc_corrupted
+
+from .gateway import apply_rules
 
 
 @dataclass
@@ -77,33 +81,29 @@ class FaultInjector:
             raise ValueError(f"no messages are sent by node {node!r}; senders: {nodes}")
         return ids
 
-    def clear(self) -> None:
-        self.faults.clear()
-
     # -- the rule ------------------------------------------------------------------------
     def __call__(self, msg: can.Message, now: float) -> can.Message | tuple[Any, float] | None:
-        out: Any = msg
-        delay = 0.0
-        for fault in self.faults:
-            if out is None or not fault.active(now):
-                continue
-            if fault.kind == "babble":
-                if msg.arbitration_id > fault.params["frame_id"]:
-                    fault.hits += 1
-                    return None  # lost arbitration for as long as the babbler floods
-                continue
-            if msg.arbitration_id not in fault.frame_ids:
-                continue
-            fault.hits += 1
-            result = self._apply(fault, out, now)
-            if isinstance(result, tuple):
-                out, extra = result
-                delay += extra
-            else:
-                out = result
+        rules = [functools.partial(self._fault_rule, fault) for fault in self.faults]
+        out, delay = apply_rules(rules, msg, now)
         if out is not None and delay > 0:
             return out, delay
-        return out  # type: ignore[no-any-return]
+        return out
+
+    def _fault_rule(
+        self, fault: Fault, msg: can.Message, now: float
+    ) -> can.Message | tuple[can.Message, float] | None:
+        """One fault as a gateway rule: frames it does not touch pass unchanged."""
+        if not fault.active(now):
+            return msg
+        if fault.kind == "babble":
+            if msg.arbitration_id > fault.params["frame_id"]:
+                fault.hits += 1
+                return None  # lost arbitration for as long as the babbler floods
+            return msg
+        if msg.arbitration_id not in fault.frame_ids:
+            return msg
+        fault.hits += 1
+        return self._apply(fault, msg, now)
 
     def tick(self, now: float, dt: float) -> list[can.Message]:
         """Frames active faults create by themselves this tick (a babbling node)."""
@@ -131,7 +131,7 @@ class FaultInjector:
         if kind == "bit_flip":
             return with_bit_flipped(msg, int(fault.params["bit"]))
         if kind == "freeze_counter":
-            counter = fault.params.setdefault("counter", msg.data[1] & 0x0F)
+            counter = fault.params.setdefault("counter", msg.data[COUNTER_BYTE] & COUNTER_MASK)
             return self._reencode(msg, {}, counter)
         return self._signal_fault(fault, msg, now)
 
@@ -145,7 +145,8 @@ class FaultInjector:
 
     def _signal_fault(self, fault: Fault, msg: can.Message, now: float) -> can.Message:
         assert fault.signal is not None
-        old = self._decoded(msg)[fault.signal]
+        values = self._decoded(msg)
+        old = values[fault.signal]
         p = fault.params
         if fault.kind == "value":
             new = float(p["value"])
@@ -161,22 +162,28 @@ class FaultInjector:
             raise ValueError(f"unknown fault kind {fault.kind!r}")
         counter = None
         if p.get("counter", "continue") == "freeze":
-            counter = p.setdefault("frozen_counter", msg.data[1] & 0x0F)
-        return self._reencode(msg, {fault.signal: new}, counter)
+            counter = p.setdefault("frozen_counter", msg.data[COUNTER_BYTE] & COUNTER_MASK)
+        return self._reencode(msg, {fault.signal: new}, counter, values)
 
     def _reencode(
-        self, msg: can.Message, changes: dict[str, float], counter: int | None
+        self,
+        msg: can.Message,
+        changes: dict[str, float],
+        counter: int | None,
+        values: dict[str, float] | None = None,
     ) -> can.Message:
-        """The frame with ``changes``, the original (or a frozen) counter and a valid CRC."""
+        """The frame with ``changes``, the original (or a frozen) counter and a valid CRC;
+        ``values`` are the frame's decoded values when the caller has them already."""
         spec = self.codec.network.by_frame_id(msg.arbitration_id)
         assert spec is not None
-        values = self._decoded(msg)
+        if values is None:
+            values = self._decoded(msg)
         for name, value in changes.items():  # what the signal's bits can carry, no more
             sig = spec.signal(name)
             low, high = sorted((sig.to_physical(sig.raw_min), sig.to_physical(sig.raw_max)))
             values[name] = min(max(value, low), high)
         payload = {s.name: values[s.name] for s in spec.signals}
-        own = msg.data[1] & 0x0F if counter is None else counter
+        own = msg.data[COUNTER_BYTE] & COUNTER_MASK if counter is None else counter
         out = self._tx.encode_raw(spec.name, payload, counter=own, timestamp=msg.timestamp)
         out.channel = msg.channel
         return out

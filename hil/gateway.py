@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import can
@@ -37,9 +37,6 @@ class Gateway:
         self.rules_ba = list(rules_ba)
         self.sources_b: list[Source] = []
         """Frames made up on the way, sent on the ``b`` side (e.g. a babbling node)."""
-        self.forwarded = 0
-        self.dropped = 0
-        self.injected = 0
         self._held: list[tuple[float, int, can.Message, can.BusABC]] = []
         self._seq = itertools.count()
         self._last: float | None = None
@@ -50,42 +47,37 @@ class Gateway:
         while self._held and self._held[0][0] <= now + 1e-9:
             _, _, msg, dst = heapq.heappop(self._held)
             dst.send(msg)
-            self.forwarded += 1
         dt = 0.0 if self._last is None else now - self._last
         self._last = now
         for source in self.sources_b:
             for msg in source(now, dt):
                 self.b.send(msg)
-                self.injected += 1
 
     def _forward(self, src: can.BusABC, dst: can.BusABC, rules: list[Rule], now: float) -> None:
         while (msg := src.recv(timeout=0.0)) is not None:
-            out: can.Message = msg
-            delay = 0.0
-            for rule in rules:
-                result = rule(out, now)
-                if result is None:
-                    self.dropped += 1
-                    break
-                if isinstance(result, tuple):
-                    out, extra = result
-                    delay += extra
-                else:
-                    out = result
+            out, delay = apply_rules(rules, msg, now)
+            if out is None:
+                continue
+            if delay > 0:
+                heapq.heappush(self._held, (now + delay, next(self._seq), out, dst))
             else:
-                if delay > 0:
-                    heapq.heappush(self._held, (now + delay, next(self._seq), out, dst))
-                else:
-                    dst.send(out)
-                    self.forwarded += 1
+                dst.send(out)
 
 
-def drop(frame_id: int, start_s: float, end_s: float = float("inf")) -> Rule:
-    """Drop every frame with ``frame_id`` between ``start_s`` and ``end_s`` (a timeout)."""
-
-    def rule(msg: can.Message, now: float) -> can.Message | None:
-        if msg.arbitration_id == frame_id and start_s <= now < end_s:
-            return None
-        return msg
-
-    return rule
+def apply_rules(
+    rules: Iterable[Rule], msg: can.Message, now: float
+) -> tuple[can.Message | None, float]:
+    """Pass ``msg`` through ``rules`` in turn: (the frame to send or None to drop it, the total
+    delay in s). A rule that drops the frame ends the chain."""
+    out: can.Message = msg
+    delay = 0.0
+    for rule in rules:
+        result = rule(out, now)
+        if result is None:
+            return None, 0.0
+        if isinstance(result, tuple):
+            out, extra = result
+            delay += extra
+        else:
+            out = result
+    return out, delay

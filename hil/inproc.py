@@ -36,10 +36,6 @@ class InProcessBus(can.BusABC):
             if peer is not self:
                 peer._queue.append(msg)
 
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        queue = self._queue
-        return (queue.popleft() if queue else None), False
-
     def recv(self, timeout: float | None = None) -> can.Message | None:
         """The next frame or None at once (a lockstep bus never waits)."""
         queue = self._queue
