@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ecu.esp import EspState
 from plant.vehicle import Vehicle
 
 from .trace import Trace, TruthTrace
@@ -68,7 +69,7 @@ def plot_step_comparison(
     return path
 
 
-STATE_NAMES = ("Init", "Ready", "Intervening", "Degraded", "Fault", "Off")
+STATE_NAMES = tuple(state.name.capitalize() for state in EspState)
 
 
 def plot_run(trace: Trace, truth: TruthTrace | None, title: str, path: Path) -> Path:

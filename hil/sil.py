@@ -10,8 +10,7 @@ advance time until they hold or their deadline passes, then explain themselves.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import can
 import numpy as np
@@ -27,7 +26,7 @@ from plant.vehicle import Vehicle, load_vehicle
 
 from .faults import FaultInjector
 from .gateway import Gateway
-from .lockstep import LockstepRunner, unique_channel
+from .lockstep import LockstepRunner, open_lockstep_bus, unique_channel
 from .run import Recorder
 from .scenario import load_scenario, on_road
 from .trace import Trace
@@ -51,7 +50,6 @@ class SilConfig:
     mu: float | None = None
     driver: DriverInput | None = None
     mode: str = "lockstep"
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 class Sil:
@@ -88,9 +86,7 @@ class Sil:
         )
 
         def bus(side: str) -> can.BusABC:
-            b = can.Bus(
-                interface="virtual", channel=f"{self.channel}-{side}", preserve_timestamps=True
-            )
+            b = open_lockstep_bus(f"{self.channel}-{side}", "virtual")
             self._buses.append(b)
             return b
 

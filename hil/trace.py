@@ -31,11 +31,9 @@ class Trace:
         self._values: dict[str, list[dict[str, float]]] = {}
         self._pending: deque[tuple[can.Message, float]] = deque()
         """Frames not yet checked (a deque: a recorder thread may append while it is read)."""
-        self.frames = 0
 
     def on_frame(self, msg: can.Message, now: float) -> None:
         """Queue one frame received at ``now`` (decoded on the next read)."""
-        self.frames += 1
         self._pending.append((msg, now))
 
     @property
@@ -61,10 +59,6 @@ class Trace:
         """Add frames (for example read from a log) with their own timestamps."""
         for msg in frames:
             self.on_frame(msg, msg.timestamp)
-
-    def messages(self) -> list[str]:
-        self._decode_pending()
-        return sorted(self._times)
 
     @property
     def start(self) -> float:

@@ -14,6 +14,7 @@ import can
 from dbc import Codec, MessageStatus
 from dbc.spec import MessageSpec
 
+from .models.state import WHEEL_NAMES
 from .sensors import Sensor
 from .simulation import PlantSimulation
 from .vehicle import SensorError
@@ -21,7 +22,6 @@ from .vehicle import SensorError
 REQUEST = "ESP_BrakeRequest"
 TRANSMITTED = ("SAS_SteeringAngle", "IMU_YawRateAccel", "WSS_WheelSpeeds", "HCU_BrakePressure")
 KPH_PER_MPS = 3.6
-WHEELS = ("FL", "FR", "RL", "RR")
 
 
 class PlantNode:
@@ -65,10 +65,11 @@ class PlantNode:
         self._ay = sensor("IMU_YawRateAccel", "IMU_LatAccel", errors.lat_accel)
         self._ax = sensor("IMU_YawRateAccel", "IMU_LongAccel", errors.long_accel)
         self._wheel = [
-            sensor("WSS_WheelSpeeds", f"WSS_Speed{w}", errors.wheel_speed) for w in WHEELS
+            sensor("WSS_WheelSpeeds", f"WSS_Speed{w}", errors.wheel_speed) for w in WHEEL_NAMES
         ]
         self._pressure = [
-            sensor("HCU_BrakePressure", f"HCU_Pressure{w}", errors.brake_pressure) for w in WHEELS
+            sensor("HCU_BrakePressure", f"HCU_Pressure{w}", errors.brake_pressure)
+            for w in WHEEL_NAMES
         ]
 
     # -- the node loop ---------------------------------------------------------------------

@@ -76,12 +76,9 @@ class PlantSimulation:
         """One fixed step: inputs at the current time, then model and hydraulics."""
         t, dt, driver = self.t, self.dt, self.driver
         targets = self.watchdog.targets(t, driver.brake_bar(t))
-        if targets != self.pressures:
-            self.pressures = follow_pressures(self.pressures, targets, dt, self.vehicle.hydraulics)
-        self._swa_before = self._swa
-        follower = driver.follower
-        self._swa = swa = follower(t, self.state) if follower else driver.steering_wheel_deg(t)
-        delta = math.radians(swa) / self._ratio
+        self.pressures = follow_pressures(self.pressures, targets, dt, self.vehicle.hydraulics)
+        self._swa_before, self._swa = self._swa, self._driver_angle(t)
+        delta = math.radians(self._swa) / self._ratio
         self.inputs = inputs = Inputs(delta, 0.0, self.pressures, driver.mu(t))
         self.state = self.model.step(self.state, inputs, dt)
         self.steps += 1

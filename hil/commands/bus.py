@@ -5,9 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import signal
 import sys
-import threading
 from typing import Any
 
 
@@ -55,6 +53,7 @@ def add_subparser(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hil.busserver import BusServer
+    from hil.realtime import stop_on_signals
 
     logging.basicConfig(level=logging.WARNING, format="espsim bus: %(message)s")
     if args.error_rate and not args.bitrate:
@@ -69,13 +68,7 @@ def run(args: argparse.Namespace) -> int:
         + (f", bus model at {args.bitrate} bit/s" if args.bitrate else ""),
         flush=True,
     )
-    done = threading.Event()
-
-    def handler(signum: int, frame: Any) -> None:
-        done.set()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
+    done = stop_on_signals()
     server.start()
     try:
         while not done.wait(args.stats_interval or 3600.0):

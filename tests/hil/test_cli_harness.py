@@ -142,7 +142,6 @@ def test_nodes_on_socketcan_vcan0() -> None:
 def test_a_log_format_without_its_library_is_a_clear_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    pytest.importorskip("can")
     try:
         import asammdf  # noqa: F401
     except ImportError:
