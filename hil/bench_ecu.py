@@ -11,6 +11,7 @@ import argparse
 import dataclasses
 import statistics
 import time
+from typing import Any
 
 from dbc import Codec
 from ecu.calibration import Calibration, EstimatorKind, load_calibration
@@ -32,22 +33,9 @@ def calibration_for(kind: EstimatorKind) -> Calibration:
     return dataclasses.replace(base, estimator=estimator)
 
 
-def run_once(kind: EstimatorKind, seconds: float = 6.0) -> tuple[list[float], float]:
-    """(cycle compute times in s, wall time of the whole run in s)."""
-    cal = calibration_for(kind)
-    codec = Codec()
-    driver = DriverInput("swd", 22.0, seconds, SineWithDwell(180.0))
-    with virtual_buses(2) as (plant_bus, ecu_bus):
-        plant = PlantNode(plant_bus, codec, PlantSimulation(load_vehicle("article"), driver))
-        ecu = EcuNode(ecu_bus, codec, cal)
-        start = time.perf_counter()
-        LockstepRunner([plant, ecu]).run(seconds)
-        wall = time.perf_counter() - start
-    return ecu.cycle_times_s, wall
-
-
-def estimation_error(kind: EstimatorKind, seconds: float = 6.0) -> tuple[float, float, float]:
-    """(rms, max) |β̂ − β| in degrees over the run, and max |β| — same run as :func:`run_once`."""
+def run_once(kind: EstimatorKind, seconds: float = 6.0) -> dict[str, Any]:
+    """One lockstep run: every cycle's compute time (s), the run's wall time (s), and the
+    side-slip estimation error against the plant's truth (rms and max, deg; max |β|, deg)."""
     import math
 
     cal = calibration_for(kind)
@@ -65,17 +53,21 @@ def estimation_error(kind: EstimatorKind, seconds: float = 6.0) -> tuple[float, 
             betas.append(abs(math.degrees(sim.state.side_slip)))
 
         ecu.on_cycle = on_cycle
+        start = time.perf_counter()
         LockstepRunner([plant, ecu]).run(seconds)
-    rms = math.sqrt(sum(e * e for e in errors) / len(errors))
-    return rms, max(abs(e) for e in errors), max(betas)
-
-
-def _pct(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+        wall = time.perf_counter() - start
+    return {
+        "cycles_s": ecu.cycle_times_s,
+        "wall_s": wall,
+        "beta_error_rms_deg": math.sqrt(sum(e * e for e in errors) / len(errors)),
+        "beta_error_max_deg": max(abs(e) for e in errors),
+        "beta_max_deg": max(betas),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .bench import stats
+
     parser = argparse.ArgumentParser(prog="python -m hil.bench_ecu", description=__doc__)
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args(argv)
@@ -85,24 +77,24 @@ def main(argv: list[str] | None = None) -> int:
         f"{'lockstep x real time':>21}"
     )
     kinds: tuple[EstimatorKind, ...] = ("kf", "kf-filterpy", "ukf")
+    errors = {}
     for kind in kinds:
-        times: list[float] = []
-        factors = []
-        for _ in range(args.repeat):
-            cycle, wall = run_once(kind)
-            times.extend(cycle)
-            factors.append(6.0 / wall)
+        runs = [run_once(kind) for _ in range(args.repeat)]
+        errors[kind] = runs[0]  # the runs are deterministic: the same error every time
+        times = stats([t for r in runs for t in r["cycles_s"]], 1000.0)
+        factor = statistics.median(6.0 / r["wall_s"] for r in runs)
         print(
-            f"{kind:<12} {len(times):>7} {statistics.median(times) * 1e3:>10.3f} "
-            f"{_pct(times, 0.99) * 1e3:>8.3f} {max(times) * 1e3:>8.3f} "
-            f"{statistics.median(factors):>21.1f}"
+            f"{kind:<12} {times['n']:>7} {times['median']:>10.3f} {times['p99']:>8.3f} "
+            f"{times['max']:>8.3f} {factor:>21.1f}"
         )
     print()
-    print("side-slip estimation error on the same run (ESP on)")
+    print("side-slip estimation error on the same runs (ESP on)")
     print(f"{'estimator':<12} {'rms deg':>8} {'max deg':>8} {'max |beta| deg':>15}")
-    for kind in kinds:
-        rms, worst, beta = estimation_error(kind)
-        print(f"{kind:<12} {rms:>8.3f} {worst:>8.3f} {beta:>15.2f}")
+    for kind, r in errors.items():
+        print(
+            f"{kind:<12} {r['beta_error_rms_deg']:>8.3f} {r['beta_error_max_deg']:>8.3f} "
+            f"{r['beta_max_deg']:>15.2f}"
+        )
     return 0
 
 

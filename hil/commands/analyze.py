@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from plant.vehicle import Vehicle
 
 DEFAULT_SPEEDS_KPH = (65.0, 135.0)
 
@@ -45,12 +48,10 @@ def add_subparser(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
-def analysis(vehicle_name: str, speeds_kph: list[float]) -> dict[str, Any]:
-    """The JSON-ready analysis of ``vehicle_name`` at ``speeds_kph``."""
+def analysis(vehicle: Vehicle, speeds_kph: list[float]) -> dict[str, Any]:
+    """The JSON-ready analysis of ``vehicle`` at ``speeds_kph``."""
     from plant.analysis import characteristic_speed, critical_speed, kph_to_mps, poles
-    from plant.vehicle import load_vehicle
 
-    vehicle = load_vehicle(vehicle_name)
     entries = []
     for kph in speeds_kph:
         p = poles(vehicle, kph_to_mps(kph))
@@ -78,14 +79,14 @@ def run(args: argparse.Namespace) -> int:
     for kph in speeds:
         if not kph > 0:
             raise SystemExit(f"espsim analyze: error: --speed-kph must be > 0, got {kph:g}")
-    result = analysis(args.vehicle, speeds)
+    from plant.vehicle import load_vehicle
+
+    vehicle = load_vehicle(args.vehicle)
+    result = analysis(vehicle, speeds)
     if args.plot is not None:
         from hil.plots import plot_step_comparison
-        from plant.vehicle import load_vehicle
 
-        path = plot_step_comparison(
-            load_vehicle(args.vehicle), speeds, args.plot, args.delta_rad, args.duration
-        )
+        path = plot_step_comparison(vehicle, speeds, args.plot, args.delta_rad, args.duration)
         result["plot"] = str(path)
     if args.json:
         print(json.dumps(result, indent=2))
