@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
@@ -81,14 +82,26 @@ def test_run_over_the_bus_server(tmp_path: Path) -> None:
         assert sum(1 for _ in reader) >= 1000
 
 
-def test_a_killed_ecu_stops_the_run_cleanly(tmp_path: Path) -> None:
+@contextlib.contextmanager
+def _live_run(tmp_path: Path, **popen: Any) -> Iterator[subprocess.Popen[str]]:
+    """A 10 s ``espsim run`` in real time; killed on the way out if it is still running."""
     proc = subprocess.Popen(
         [*ESPSIM, "run", "--duration", "10", "--out", str(tmp_path), "--no-plot"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        **popen,
     )
     try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_a_killed_ecu_stops_the_run_cleanly(tmp_path: Path) -> None:
+    with _live_run(tmp_path) as proc:
         ecu = None
         deadline = time.time() + 30
         while ecu is None and time.time() < deadline:
@@ -101,9 +114,6 @@ def test_a_killed_ecu_stops_the_run_cleanly(tmp_path: Path) -> None:
         assert len(kids) == 3  # bus server, plant, ECU
         os.kill(ecu, signal.SIGKILL)
         _out, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
     assert proc.returncode == 1
     assert "the ecu process was killed by signal 9" in err
     time.sleep(0.2)
@@ -165,14 +175,7 @@ def test_python_can_logger_records_the_traffic_at_the_dbc_rates(
 
 
 def test_ctrl_c_stops_everything(tmp_path: Path) -> None:
-    proc = subprocess.Popen(
-        [*ESPSIM, "run", "--duration", "10", "--out", str(tmp_path), "--no-plot"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    try:
+    with _live_run(tmp_path, start_new_session=True) as proc:
         deadline = time.time() + 30
         kids: list[int] = []
         while len(kids) < 3 and time.time() < deadline:
@@ -182,9 +185,6 @@ def test_ctrl_c_stops_everything(tmp_path: Path) -> None:
         time.sleep(1.0)
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
         _, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
     assert proc.returncode == 130
     assert "interrupted" in err
     time.sleep(0.2)
