@@ -152,6 +152,8 @@ def bus_arguments(config: dict[str, Any]) -> list[str]:
         args += ["-b", str(rest.pop("bitrate"))]
     if rest.pop("fd", False):
         args.append("--fd")
+    if "data_bitrate" in rest:
+        args += ["--data-bitrate", str(rest.pop("data_bitrate"))]
     if rest:
         args += ["--bus-kwargs", *(f"{k}={v}" for k, v in rest.items())]
     return args

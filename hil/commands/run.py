@@ -148,9 +148,18 @@ def run(args: argparse.Namespace) -> int:
 
 def bus_config(args: argparse.Namespace) -> dict[str, Any] | None:
     """python-can bus settings given on the command line, or None (start the bus server)."""
-    given = {
-        k: getattr(args, k) for k in ("interface", "channel", "bitrate", "fd") if hasattr(args, k)
-    }
+    from dbc.errors import ParameterError
+
+    for option, key in (("--timing", "timing"), ("--filter", "can_filters")):
+        if getattr(args, key, None) is not None:
+            raise ParameterError(
+                option,
+                "",
+                "espsim run cannot pass it to its processes; start espsim plant and "
+                "espsim ecu with it yourself",
+            )
+    keys = ("interface", "channel", "bitrate", "fd", "data_bitrate")
+    given = {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
     extra = getattr(args, "bus_kwargs", None) or {}
     if not given and not extra:
         return None

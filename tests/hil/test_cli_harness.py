@@ -177,3 +177,34 @@ def test_a_log_format_without_its_library_is_a_clear_error(
         == 1
     )
     assert "x.xyz" in capsys.readouterr().err
+
+
+def test_bus_options_reach_the_child_processes_or_are_refused() -> None:
+    import argparse
+
+    from dbc.errors import ParameterError
+    from hil.commands.run import bus_config
+    from hil.processes import bus_arguments
+
+    args = argparse.Namespace(
+        interface="socketcan", channel="can0", fd=True, data_bitrate=2_000_000
+    )
+    config = bus_config(args)
+    assert config == {
+        "interface": "socketcan",
+        "channel": "can0",
+        "fd": True,
+        "data_bitrate": 2_000_000,
+    }
+    assert bus_arguments(config) == [
+        "-i",
+        "socketcan",
+        "-c",
+        "can0",
+        "--fd",
+        "--data-bitrate",
+        "2000000",
+    ]
+    assert bus_config(argparse.Namespace()) is None  # none given: the built-in bus server
+    with pytest.raises(ParameterError, match=r"--timing.*cannot pass it"):
+        bus_config(argparse.Namespace(interface="pcan", timing=object()))
