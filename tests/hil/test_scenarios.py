@@ -110,14 +110,19 @@ def test_scenario_file_errors(tmp_path: Path) -> None:
         load_scenario("nope")
 
 
-def test_a_user_scenario_file_with_a_road_friction(tmp_path: Path) -> None:
+def _icy_step_steer(tmp_path: Path) -> Path:
+    """The packaged step steer as a user's file with its own road friction, 0.3."""
     path = tmp_path / "icy.toml"
     path.write_text(
         (SCENARIO_DIR / "step-steer.toml")
         .read_text()
         .replace('maneuver = "step-steer"', 'maneuver = "step-steer"\nmu = 0.3')
     )
-    scenario = load_scenario(path)
+    return path
+
+
+def test_a_user_scenario_file_with_a_road_friction(tmp_path: Path) -> None:
+    scenario = load_scenario(_icy_step_steer(tmp_path))
     assert scenario.mu == 0.3
     driver = scenario.driver(SEDAN)
     assert driver.mu(2.0) == (0.3, 0.3, 0.3, 0.3)
@@ -172,13 +177,7 @@ def test_series_runs_know_a_so_the_displacement_is_required_from_5_a() -> None:
 def test_the_users_friction_beats_the_scenarios(tmp_path: Path) -> None:
     from hil.scenario import on_road
 
-    path = tmp_path / "icy.toml"
-    path.write_text(
-        (SCENARIO_DIR / "step-steer.toml")
-        .read_text()
-        .replace('maneuver = "step-steer"', 'maneuver = "step-steer"\nmu = 0.3')
-    )
-    icy = load_scenario(path)
+    icy = load_scenario(_icy_step_steer(tmp_path))
     scenario, vehicle = on_road(icy, SEDAN, 0.6)  # --mu 0.6
     assert vehicle.road.mu == 0.6 and scenario.driver(vehicle).mu(2.0) == (0.6,) * 4
     scenario, vehicle = on_road(icy, SEDAN)  # the scenario's own
