@@ -1,5 +1,6 @@
 """The espsim CAN network contract: ``esp.dbc`` and the E2E-protected codec."""
 
+from . import pure_python  # noqa: F401  # first: ESPSIM_PURE_PYTHON acts on every import
 from .codec import Codec
 from .e2e import Profile2, profile2_crc
 from .errors import (

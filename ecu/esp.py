@@ -11,6 +11,8 @@ import enum
 import math
 from typing import NamedTuple
 
+from mypy_extensions import mypyc_attr
+
 from .allocation import ZERO4, Wheels, allocate, brake_yaw_moment, rate_limit
 from .calibration import Calibration
 from .control import YawController
@@ -80,8 +82,12 @@ class EspOutputs(NamedTuple):
     torque_reduction_pct: float
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)
 class EspFunction:
-    """The ESP algorithm with its state between cycles (filter, hysteresis, DTC memory)."""
+    """The ESP algorithm with its state between cycles (filter, hysteresis, DTC memory).
+
+    May be subclassed (also when compiled), e.g. to try a changed algorithm in the loop.
+    """
 
     def __init__(self, calibration: Calibration, enabled: bool = True) -> None:
         cal = self.cal = calibration

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import statistics
 import struct
 import subprocess
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from dbc import Codec
+from dbc.pure_python import ENVIRONMENT_VARIABLE, build_info
 from ecu.calibration import load_calibration
 from ecu.esp import EspFunction, EspInputs, InputHealth
 from plant.node import PlantNode
@@ -26,10 +28,11 @@ from plant.simulation import PlantSimulation
 from plant.vehicle import load_vehicle
 
 from .lockstep import virtual_buses
+from .processes import ESPSIM_COMMAND
 from .run import RunConfig, run_lockstep
 from .scenario import load_scenario
 
-ESPSIM = [sys.executable, "-m", "hil.cli"]
+ESPSIM = ESPSIM_COMMAND
 
 
 def stats(values: list[float], scale: float = 1.0) -> dict[str, float | None]:
@@ -162,10 +165,48 @@ def lockstep(repeats: int) -> dict[str, Any]:
     direct = [direct_loop() for _ in range(repeats)]
     out["real_time_factor_direct_calls"] = stats(direct)
     out["bus_cost_ratio"] = statistics.median(direct) / out["real_time_factor_inproc"]["median"]
-    out["breakdown_s_per_simulated_s"] = breakdown()
     out["ecu_cycle_ms"] = stats(cycles, 1000.0)
     out["ecu_cycle_ms_filterpy_kf"] = stats(filterpy_cycles, 1000.0)
+    if build_info()["compiled"]:
+        # compiled methods call each other directly: they can be timed only as sources
+        pure = _in_pure_python(f"pure_python_lockstep({repeats})")
+        out["real_time_factor_inproc_pure_python"] = pure["real_time_factor_inproc"]
+        out["compiled_speedup"] = (
+            out["real_time_factor_inproc"]["median"] / pure["real_time_factor_inproc"]["median"]
+        )
+        out["ecu_cycle_ms_pure_python"] = pure["ecu_cycle_ms"]
+        out["breakdown_s_per_simulated_s"] = pure["breakdown_s_per_simulated_s"]
+        out["breakdown_build"] = "pure Python (the compiled loop cannot be timed method by method)"
+    else:
+        out["breakdown_s_per_simulated_s"] = breakdown()
+        out["breakdown_build"] = "pure Python"
     return out
+
+
+def pure_python_lockstep(repeats: int) -> dict[str, Any]:
+    """The lockstep factor, ECU cycle times and breakdown of this process's build."""
+    factors, _, cycles = _lockstep_runs(_swd_config("inproc"), repeats)
+    return {
+        "real_time_factor_inproc": stats(factors),
+        "ecu_cycle_ms": stats(cycles, 1000.0),
+        "breakdown_s_per_simulated_s": breakdown(),
+    }
+
+
+def _in_pure_python(call: str) -> Any:
+    """``hil.bench.<call>`` evaluated in a child process that imports espsim's sources."""
+    env = {**os.environ, ENVIRONMENT_VARIABLE: "1"}
+    code = f"import json; from hil import bench; print(json.dumps(bench.{call}))"
+    result = subprocess.run(
+        [sys.executable, *ESPSIM_COMMAND[1:-2], "-c", code],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if result.returncode != 0:
+        raise RuntimeError(f"pure-Python benchmark {call} failed: {result.stderr.strip()}")
+    return json.loads(result.stdout.strip().splitlines()[-1])
 
 
 # -- 2. processes over the bus server -----------------------------------------------------

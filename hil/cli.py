@@ -38,7 +38,16 @@ def build_parser() -> argparse.ArgumentParser:
         ver = version("espsim")
     except PackageNotFoundError:
         ver = "unknown"
-    parser.add_argument("--version", action="version", version=f"espsim {ver}")
+    from dbc.pure_python import build_info
+
+    info = build_info()
+    if info["compiled"]:
+        build = f"{info['compiled_modules_installed']} modules compiled with mypyc"
+    elif info["pure_python_forced"]:
+        build = "pure Python (ESPSIM_PURE_PYTHON is set)"
+    else:
+        build = "pure Python"
+    parser.add_argument("--version", action="version", version=f"espsim {ver} ({build})")
     subparsers = parser.add_subparsers(title="commands", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(name).add_subparser(subparsers)

@@ -40,6 +40,12 @@ class ChildDiedError(EspsimError, RuntimeError):
     """A process of the run stopped before its time."""
 
 
+ESPSIM_COMMAND = [sys.executable, *(["-P"] if sys.version_info >= (3, 11) else []), "-m", "hil.cli"]
+"""How to start ``espsim`` in a child process. ``-P``: not from the working directory, so a
+run started inside a checkout uses the installed (compiled) espsim, not the checkout's
+sources (Python 3.10 has no ``-P``)."""
+
+
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
@@ -56,7 +62,7 @@ class Child:
         self._stderr: IO[bytes] = self.stderr_path.open("ab")
         self.started = time.monotonic()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "hil.cli", *args],
+            [*ESPSIM_COMMAND, *args],
             stdout=subprocess.PIPE,
             stderr=self._stderr,
             stdin=subprocess.DEVNULL,

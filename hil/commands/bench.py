@@ -47,7 +47,9 @@ def run(args: argparse.Namespace) -> int:
         ),
         ("loss_at_4500_fps", lambda: bench.loss_at_capacity(5.0 if quick else 60.0)),
     ]
-    report: dict[str, Any] = {"quick": quick}
+    from dbc.pure_python import build_info
+
+    report: dict[str, Any] = {"quick": quick, "build": build_info()}
     for name, step in steps:
         print(f"espsim bench: {name} ...", file=sys.stderr, flush=True)
         report[name] = step()
@@ -89,6 +91,12 @@ def summary(r: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def print_table(r: dict[str, Any]) -> None:
+    build = r["build"]
+    print(
+        f"build: {build['compiled_modules_installed']} modules compiled with mypyc"
+        if build["compiled"]
+        else "build: pure Python" + (" (ESPSIM_PURE_PYTHON)" if build["pure_python_forced"] else "")
+    )
     print(f"{'figure':<55} {'measured':>14}  {'target':<20} met")
     for row in r["targets"]:
         v = row["measured"]
@@ -113,8 +121,17 @@ def print_table(r: dict[str, Any]) -> None:
         f"ECU cycle, Kalman filter in plain floats: median {kf['median']:.3f} ms, p99 "
         f"{kf['p99']:.3f} ms; run by filterpy: median {fp['median']:.3f} ms, p99 {fp['p99']:.3f} ms"
     )
+    if "compiled_speedup" in lock:
+        pure = lock["ecu_cycle_ms_pure_python"]
+        print(
+            f"compiled / pure Python: {lock['compiled_speedup']:.2f}x the real-time factor; "
+            f"pure-Python ECU cycle median {pure['median']:.3f} ms, p99 {pure['p99']:.3f} ms"
+        )
     b = lock["breakdown_s_per_simulated_s"]
-    print("per simulated second: " + ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in b.items()))
+    print(
+        f"per simulated second, {lock['breakdown_build']}: "
+        + ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in b.items())
+    )
     print()
     for x in r["bus_server"]["bus_server_2_clients"]:
         fps = x["frames_per_s"]

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from dbc import Codec, MessageStatus
 from dbc.raw import frame
 from ecu.calibration import load_calibration
-from ecu.esp import EspState
+from ecu.esp import EspFunction, EspInputs, EspOutputs, EspState
 from ecu.node import EcuNode
 from hil.lockstep import virtual_buses
 from plant.driver import DriverInput, SineWithDwell
@@ -95,16 +95,15 @@ def test_garbage_never_raises_and_pressures_stay_in_limits(
         assert all(math.isfinite(x) for x in (out.side_slip_rad, out.yaw_moment_nm))
 
 
-def test_an_exception_in_the_algorithm_means_fault_and_no_braking(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
+class _BrokenEsp(EspFunction):
+    def step(self, now: float, inp: EspInputs) -> EspOutputs:
+        raise ZeroDivisionError("injected")
+
+
+def test_an_exception_in_the_algorithm_means_fault_and_no_braking() -> None:
     with virtual_buses(2) as (bus, probe):
         ecu = EcuNode(bus, CODEC, CAL)
-
-        def broken(*args: object) -> None:
-            raise ZeroDivisionError("injected")
-
-        monkeypatch.setattr(ecu.esp, "step", broken)
+        ecu.esp = _BrokenEsp(CAL)  # a subclass works also where ecu.esp is compiled
         ecu.poll(0.0)
         assert ecu.fault == "ZeroDivisionError: injected"
         assert ecu.last_output is not None

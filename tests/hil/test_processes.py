@@ -19,9 +19,10 @@ import can
 import pytest
 
 from dbc import DBC_PATH, Codec
+from hil.processes import ESPSIM_COMMAND
 from hil.procfs import child_processes, command_line, process_state
 
-ESPSIM = [sys.executable, "-m", "hil.cli"]
+ESPSIM = ESPSIM_COMMAND
 
 
 def _children(pid: int) -> list[int]:

@@ -1,0 +1,75 @@
+"""Build espsim; the modules that run per frame or per simulation step are compiled with mypyc.
+
+mypyc turns the same, type-annotated Python source into C extensions (about twice as fast
+here); nothing is written twice. Every other setting is in ``pyproject.toml``.
+
+- ``ESPSIM_COMPILE=0`` at install time builds pure Python (no C compiler needed).
+- Editable installs (``pip install -e .``) are pure Python, so an edited module takes effect
+  without rebuilding.
+- At run time ``ESPSIM_PURE_PYTHON=1`` imports the ``.py`` sources even where compiled modules
+  are installed (see ``dbc/pure_python.py``).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from setuptools import setup
+
+COMPILED = [
+    # the codec: every frame
+    "dbc/codec.py",
+    "dbc/e2e.py",
+    "dbc/errors.py",
+    "dbc/network.py",
+    "dbc/raw.py",
+    "dbc/receive.py",
+    "dbc/spec.py",
+    "dbc/transmit.py",
+    # the ECU: every 10 ms cycle and every received frame
+    "ecu/allocation.py",
+    "ecu/control.py",
+    "ecu/diagnostics.py",
+    "ecu/esp.py",
+    "ecu/estimator.py",
+    "ecu/gains.py",
+    "ecu/kalman.py",
+    "ecu/model.py",
+    "ecu/node.py",
+    "ecu/reference.py",
+    "ecu/speed.py",
+    # the plant: every 1 ms step
+    "plant/driver.py",
+    "plant/hydraulics.py",
+    "plant/node.py",
+    "plant/sensors.py",
+    "plant/simulation.py",
+    "plant/models/bicycle.py",
+    "plant/models/four_wheel.py",
+    "plant/models/state.py",
+    "plant/models/tires.py",
+    # the lockstep loop, its bus and its recorder
+    "hil/clock.py",
+    "hil/inproc.py",
+    "hil/lockstep.py",
+    "hil/trace.py",
+]
+
+
+def _compile() -> bool:
+    if "editable_wheel" in sys.argv:  # pip install -e: keep the sources live
+        return False
+    flag = os.environ.get("ESPSIM_COMPILE", "1").strip().lower()
+    if flag not in ("0", "1", "no", "yes", "false", "true"):
+        raise SystemExit(f"ESPSIM_COMPILE must be 0 or 1, not {flag!r}")
+    return flag in ("1", "yes", "true")
+
+
+ext_modules = []
+if _compile():
+    from mypyc.build import mypycify
+
+    ext_modules = mypycify(COMPILED, opt_level="3")
+
+setup(ext_modules=ext_modules)
