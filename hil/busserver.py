@@ -12,6 +12,11 @@ extended, two spaces before ``>`` for an empty frame); frames in as ``< send ID 
 A frame goes to every other client on its channel (like SocketCAN, not back to its sender).
 Classic CAN only: a DLC above 8 is a protocol error.
 
+Frames are timestamped when the kernel received them (``SO_TIMESTAMPNS`` on Linux), not when
+the server got round to reading them: a server woken late by the scheduler does not shift the
+times in the logs, and the jitter measured from them is the senders'. Elsewhere, the time of
+the read.
+
 A client that sends garbage, falls behind by more than ``max_backlog`` bytes, or disconnects
 mid-frame is dropped without affecting the others. Every frame in and out is counted.
 
@@ -28,6 +33,8 @@ import logging
 import random
 import selectors
 import socket
+import struct
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -40,6 +47,10 @@ log = logging.getLogger(__name__)
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 29536
 _QUICKACK: int | None = getattr(socket, "TCP_QUICKACK", None)
+_SO_TIMESTAMPNS = 35 if sys.platform.startswith("linux") else None
+"""Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS): a struct timespec per read, CLOCK_REALTIME."""
+_TIMESPEC = struct.Struct("@qq")
+_ANCILLARY = socket.CMSG_SPACE(_TIMESPEC.size)
 MAX_TOKEN = 256
 """bytes: a command longer than this without its closing '>' is garbage."""
 LINE = 64
@@ -52,6 +63,15 @@ def _padded(text: str) -> bytes:
     """``< … >`` padded inside, before ``>``, to a multiple of :data:`LINE` bytes."""
     size = -(-(len(text)) // LINE) * LINE
     return (text[:-1] + " " * (size - len(text)) + ">").encode("ascii")
+
+
+def _kernel_time(ancillary: list[tuple[int, int, bytes]]) -> float | None:
+    """The SCM_TIMESTAMPNS of a ``recvmsg`` (s since the epoch), None without one."""
+    for level, kind, data in ancillary:
+        if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
+            seconds, nanoseconds = _TIMESPEC.unpack_from(data)
+            return float(seconds + nanoseconds * 1e-9)
+    return None
 
 
 class ProtocolError(Exception):
@@ -283,6 +303,9 @@ class BusServer:
             return
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if _SO_TIMESTAMPNS is not None:
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
         self._numbers += 1
         client = Client(sock, address, self._numbers)
         self._clients[client.number] = client
@@ -292,7 +315,7 @@ class BusServer:
 
     def _read(self, client: Client) -> None:
         try:
-            chunk = client.sock.recv(65536)
+            chunk, ancillary, _, _ = client.sock.recvmsg(65536, _ANCILLARY)
         except (BlockingIOError, InterruptedError):
             return
         except ConnectionResetError:  # closed with frames still unread: a normal goodbye
@@ -309,14 +332,15 @@ class BusServer:
             with contextlib.suppress(OSError):
                 client.sock.setsockopt(socket.IPPROTO_TCP, _QUICKACK, 1)
         client.inbuf += chunk
+        received = _kernel_time(ancillary)
         try:
-            self._parse(client)
+            self._parse(client, time.time() if received is None else received)
         except ProtocolError as exc:
             self._drop(client, str(exc))
 
-    def _parse(self, client: Client) -> None:
+    def _parse(self, client: Client, now: float) -> None:
+        """Every complete command in the client's input; ``now``: when it arrived (s)."""
         buf = client.inbuf
-        now = time.time()
         pos = 0
         while True:
             start = buf.find(b"<", pos)

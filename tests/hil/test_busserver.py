@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import logging
 import socket
+import sys
 import time
 from collections.abc import Iterator
 
@@ -63,6 +64,28 @@ def test_frames_between_python_can_clients(
     stats = server.stats()["channels"]["vcan0"]
     assert (stats["frames_in"], stats["frames_out"]) == (4, 4)
     assert "incomplete" not in caplog.text
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SO_TIMESTAMPNS is Linux's")
+def test_a_frame_is_timestamped_when_it_arrived_not_when_the_server_read_it(
+    server: BusServer,
+) -> None:
+    """The server is kept from reading for 0.3 s (its lock held, as by a long stall): the frame
+    still carries the time it was sent, from the kernel, not the time it was read."""
+    a, b = _client(server), _client(server)
+    try:
+        with server._lock:  # the serving thread waits here before reading any socket
+            sent_at = time.time()
+            a.send(can.Message(arbitration_id=0x0C0, data=b"\x01", is_extended_id=False))
+            time.sleep(0.3)
+        read_at = time.time()
+        msg = b.recv(2.0)
+        assert msg is not None
+        assert sent_at - 0.005 <= msg.timestamp < sent_at + 0.05
+        assert msg.timestamp < read_at - 0.2
+    finally:
+        a.shutdown()
+        b.shutdown()
 
 
 def test_many_frames_are_never_cut_for_the_client(
