@@ -16,6 +16,8 @@ import os
 import sys
 
 from setuptools import setup
+from setuptools.command.build_ext import build_ext
+from setuptools.errors import BaseError, CCompilerError
 
 COMPILED = [
     # the codec: every frame
@@ -66,10 +68,24 @@ def _compile() -> bool:
     return flag in ("1", "yes", "true")
 
 
+class BuildExt(build_ext):
+    """build_ext that says how to do without a C compiler when compiling fails."""
+
+    def run(self) -> None:
+        try:
+            super().run()
+        except (BaseError, CCompilerError, OSError) as exc:
+            raise SystemExit(
+                f"espsim: compiling the mypyc modules failed: {exc}\n"
+                "Install pure Python instead (slower, same behaviour): "
+                "ESPSIM_COMPILE=0 pip install ."
+            ) from exc
+
+
 ext_modules = []
 if _compile():
     from mypyc.build import mypycify
 
     ext_modules = mypycify(COMPILED, opt_level="3")
 
-setup(ext_modules=ext_modules)
+setup(ext_modules=ext_modules, cmdclass={"build_ext": BuildExt})
