@@ -3,7 +3,8 @@
 The same shape as :class:`hil.sil.Sil`: the plant and the ECU on two channels of a bus server
 (run in a thread of this process), a gateway with the fault injector between them (a thread,
 1 ms), the recorder and the test's bus on the ECU's channel. Time is wall-clock seconds since
-the rig started. Processes can be killed and restarted (:meth:`ProcessSil.kill`).
+both processes were ready (frames and faults before that are at time 0). Processes can be
+killed and restarted (:meth:`ProcessSil.kill`).
 """
 
 from __future__ import annotations
@@ -102,13 +103,12 @@ class ProcessSil(Sil):
             *([] if cfg.esp else ["--off"]),
             *bus_arguments(config("ecu")),
         ]
-        self._t0 = time.monotonic()
-        self._spawn_threads()
+        self._spawn_threads()  # until the processes are ready, ``now`` stays 0
         self.children["plant"] = Child("plant", self._args["plant"], work)
         self.children["plant"].wait_line("espsim plant ready")
         self.children["ecu"] = Child("ecu", self._args["ecu"], work)
         self.children["ecu"].wait_line("espsim ecu ready")
-        self._t0 = time.monotonic()
+        self._t0 = time.monotonic()  # the one time origin: frames before it are at 0
         self._started = True
         return self
 

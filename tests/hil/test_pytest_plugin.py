@@ -199,6 +199,17 @@ class TestFaultKinds:
             faults.offset("IMU_YawRateAccel", "Nope", 1.0, start=0.0)
 
 
+@pytest.mark.sil(mode="processes", esp=False)
+def test_process_mode_time_starts_once_and_never_runs_back(sil: Sil) -> None:
+    """Without an ESP the plant drives off at once and sends while the ECU process starts:
+    those frames have times at the rig's start, never later ones that then jump back."""
+    sil.run(0.3)
+    times = sil.trace.times("IMU_YawRateAccel")
+    assert times.size > 10
+    assert (np.diff(times) >= 0).all()
+    assert times[-1] <= sil.now
+
+
 @pytest.mark.sil(mode="processes")
 def test_process_mode_kill_and_restart(sil: Sil, faults: Faults) -> None:
     sil.expect_state("Ready", within=5.0)
