@@ -120,7 +120,12 @@ class ProcessSil(Sil):
                 now = self.now
                 with self._lock:
                     self.gateway.poll(now)
-                    self._apply_kills(now)
+                    restarts = self._apply_kills(now)
+                for name in restarts:  # spawning takes ~10 ms: not while frames wait
+                    child = Child(name, self._args[name], Path(self._work.name))
+                    with self._lock:
+                        self.children[name] = child
+                        self._dead[name] = False
                 next_tick += TICK_S
                 delay = next_tick - time.monotonic()
                 if delay > 0:
@@ -200,7 +205,9 @@ class ProcessSil(Sil):
             raise ValueError(f"can kill 'plant' or 'ecu', not {process!r}")
         self._kills.append((process, start, duration))
 
-    def _apply_kills(self, now: float) -> None:
+    def _apply_kills(self, now: float) -> list[str]:
+        """Kill what is due; returns the killed processes due to be started again."""
+        restarts = []
         for i, (name, start, duration) in enumerate(self._kills):
             child = self.children.get(name)
             if child is None or start < 0:  # start < 0: this kill is over
@@ -211,9 +218,9 @@ class ProcessSil(Sil):
             restart_at = None if duration is None else start + duration
             if restart_at is not None and now >= restart_at and self._dead.get(name):
                 child.stop()
-                self.children[name] = Child(name, self._args[name], Path(self._work.name))
-                self._dead[name] = False
+                restarts.append(name)
                 self._kills[i] = (name, -1.0, None)
+        return restarts
 
     def expect_dtc(self, code: str, within: float = 1.0) -> None:
         raise NotImplementedError(
