@@ -51,7 +51,8 @@ COMPILED = [
     "plant/models/four_wheel.py",
     "plant/models/state.py",
     "plant/models/tires.py",
-    # the lockstep loop, its bus and its recorder
+    # the lockstep loop, its bus and its recorder; the modelled bus's frame lengths
+    "hil/canbits.py",
     "hil/clock.py",
     "hil/inproc.py",
     "hil/lockstep.py",

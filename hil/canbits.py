@@ -1,6 +1,6 @@
 """Classic CAN frame length on the wire, with the real stuff bits (ISO 11898-1).
 
-The stuffed part (SOF to the end of the CRC) is built bit by bit; the CRC-15 comes from
+The stuffed part (SOF to the end of the CRC) is built as one integer; the CRC-15 comes from
 crccheck's ``Crc15Can``. Leading zero bits do not change a CRC with initial value 0, so the
 bit stream is zero-padded to whole bytes for crccheck.
 """
@@ -17,15 +17,9 @@ ERROR_FRAME_BITS = 6 + 8 + 3
 """Error flag, error delimiter, interframe space (the shortest error frame)."""
 
 
-def _bits(value: int, width: int) -> list[int]:
-    return [(value >> (width - 1 - i)) & 1 for i in range(width)]
-
-
-def _crc15(bits: list[int]) -> int:
-    pad = (-len(bits)) % 8
-    padded = [0] * pad + bits
-    data = bytes(int("".join(map(str, padded[i : i + 8])), 2) for i in range(0, len(padded), 8))
-    return int(Crc15Can.calc(data))
+def _crc15(value: int, length: int) -> int:
+    """CRC-15/CAN of the ``length`` bits of ``value`` (most significant first)."""
+    return int(Crc15Can.calc(value.to_bytes((length + 7) // 8, "big")))
 
 
 def stuff_bits(bits: list[int]) -> int:
@@ -49,23 +43,19 @@ def frame_bits(
 ) -> int:
     """Bits a data or remote frame occupies on the bus, interframe space included."""
     dlc = len(data)
-    if extended:
-        # SOF, base ID, SRR, IDE, extension, RTR, r1, r0
-        head = [
-            0,
-            *_bits(arbitration_id >> 18, 11),
-            1,
-            1,
-            *_bits(arbitration_id & 0x3FFFF, 18),
-            int(remote),
-            0,
-            0,
-        ]
-    else:
-        head = [0, *_bits(arbitration_id, 11), int(remote), 0, 0]  # SOF, ID, RTR, IDE, r0
-    body = head + _bits(dlc, 4)
-    if not remote:
-        for byte in data:
-            body += _bits(byte, 8)
-    stuffed = body + _bits(_crc15(body), 15)
-    return len(stuffed) + stuff_bits(stuffed) + UNSTUFFED_TAIL_BITS
+    if extended:  # SOF, base ID, SRR, IDE, extension, RTR, r1, r0
+        value = (arbitration_id >> 18) << 23 | 0b11 << 21 | (arbitration_id & 0x3FFFF) << 3
+        value |= int(remote) << 2
+        length = 1 + 11 + 2 + 18 + 3
+    else:  # SOF, ID, RTR, IDE, r0
+        value = arbitration_id << 3 | int(remote) << 2
+        length = 1 + 11 + 3
+    value = value << 4 | dlc
+    length += 4
+    if not remote and dlc:
+        value = value << (8 * dlc) | int.from_bytes(data, "big")
+        length += 8 * dlc
+    value = value << 15 | _crc15(value, length)
+    length += 15
+    bits = [int(c) for c in format(value, f"0{length}b")]
+    return length + stuff_bits(bits) + UNSTUFFED_TAIL_BITS
