@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import socket
+from typing import Any
 
 import can
 import can.cli
@@ -20,6 +21,19 @@ class BusConfigError(EspsimError, ValueError):
     """No usable bus settings."""
 
 
+def low_latency(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` with python-can's ``tcp_tune`` on for a socketcand bus unless it says otherwise.
+
+    Without it Nagle's algorithm holds a frame sent right after another until the server has
+    read and acknowledged the first, i.e. until the server process is scheduled: two frames
+    sent back to back through the bus server arrived 153 µs apart (median; p99 628 µs, max
+    4.5 ms) without it and together with it.
+    """
+    if config.get("interface") == "socketcand":
+        return {"tcp_tune": True, **config}
+    return config
+
+
 def probe_socketcand(host: str, port: int, timeout: float = 2.0) -> None:
     """Fail fast when no server listens (python-can's client retries for 10 s, logging a
     warning for every attempt)."""
@@ -33,11 +47,37 @@ def probe_socketcand(host: str, port: int, timeout: float = 2.0) -> None:
         ) from None
 
 
+class OneWrite:
+    """Makes the frames a socketcand bus sends between :meth:`begin` and :meth:`end` leave in
+    one TCP write (``TCP_CORK``), so the server wakes once for all of them and cannot delay the
+    sender between two of them. Does nothing for other buses."""
+
+    def __init__(self, bus: can.BusABC) -> None:
+        # python-can keeps the socket private; without it (another interface or version) this
+        # is a no-op
+        sock = getattr(bus, "_SocketCanDaemonBus__socket", None)
+        cork = getattr(socket, "TCP_CORK", None)
+        self._sock = sock if isinstance(sock, socket.socket) and cork is not None else None
+        self._cork = cork or 0
+        self.active = self._sock is not None
+
+    def begin(self) -> None:
+        if self._sock is not None:
+            self._sock.setsockopt(socket.IPPROTO_TCP, self._cork, 1)
+
+    def end(self) -> None:
+        """Send what was held back, at once."""
+        if self._sock is not None:
+            self._sock.setsockopt(socket.IPPROTO_TCP, self._cork, 0)
+
+
 def open_bus(args: argparse.Namespace) -> can.BusABC:
     """python-can's own precedence: the arguments, then environment and config files."""
     extra = getattr(args, "bus_kwargs", None) or {}
-    if getattr(args, "interface", None) == "socketcand" and "host" in extra:
-        probe_socketcand(str(extra["host"]), int(extra.get("port", 29536)))
+    if getattr(args, "interface", None) == "socketcand":
+        if "host" in extra:
+            probe_socketcand(str(extra["host"]), int(extra.get("port", 29536)))
+        args.bus_kwargs = {"tcp_tune": True, **extra}  # see low_latency
     try:
         return can.cli.create_bus_from_namespace(args)
     except argparse.ArgumentError as exc:  # python-can wraps the real cause

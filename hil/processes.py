@@ -29,6 +29,7 @@ import can
 from dbc import Codec
 from dbc.errors import EspsimError
 
+from .buses import low_latency
 from .run import Recorder, RunConfig, RunResult, open_log
 from .trace import Trace, TruthTrace
 
@@ -209,6 +210,7 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                     "host": host,
                     "port": int(port),
                 }
+            bus = low_latency(bus)
             bus_args = bus_arguments(bus)
             with _recording(bus, trace, writer):
                 plant = Child(

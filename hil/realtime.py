@@ -12,6 +12,7 @@ from typing import Any, Protocol
 
 import can
 
+from .buses import OneWrite
 from .clock import RealTimeClock
 from .lockstep import Node
 
@@ -61,6 +62,7 @@ def run_realtime(
     tick_s: float = TICK_S,
     wake_on: tuple[can.BusABC, FrameTaker] | None = None,
     spin: bool = True,
+    bus: can.BusABC | None = None,
 ) -> float:
     """Poll ``nodes`` every ``tick_s`` of ``clock`` until ``until_s`` (clock time) or ``stop``;
     returns the clock time. Late ticks are not repeated: the nodes catch up from the clock.
@@ -73,18 +75,32 @@ def run_realtime(
     ``next_deadline_s()``: a frame to send, an expected frame to take), and with ``wake_on``
     until ``SPIN_GRACE_S`` after it, so timed frames do not inherit the scheduler's wake-up
     latency. It costs about 0.3–2 ms of CPU per deadline.
+
+    With ``bus`` the frames the nodes send in one poll leave ``bus`` in one write
+    (:class:`hil.buses.OneWrite`): the ECU's status frames then leave with its brake request
+    instead of after the bus server has handled it. (Not for the plant: its IMU frame, which
+    starts the ECU's task, would then wait for the other sensor frames.)
     """
     gc.collect()
     gc.freeze()  # what exists now is never scanned again: shorter collector pauses
     clock = clock or RealTimeClock()
     now = next_tick = clock.now()
     sources = deadline_sources(nodes) if spin else []
+    batch = OneWrite(bus) if bus is not None else None
+    if batch is not None and not batch.active:
+        batch = None
     while not stop.is_set():
         now = clock.now()
         if until_s is not None and now >= until_s:
             break
-        for node in nodes:
-            node.poll(now)
+        if batch is not None:
+            batch.begin()
+        try:
+            for node in nodes:
+                node.poll(now)
+        finally:
+            if batch is not None:
+                batch.end()
         if now >= next_tick:
             next_tick = (int(now / tick_s) + 1) * tick_s
         due = next_deadline(sources)

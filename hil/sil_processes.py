@@ -17,6 +17,7 @@ from typing import Any
 
 import can
 
+from .buses import low_latency
 from .busserver import BusServer
 from .gateway import Gateway
 from .processes import Child, bus_arguments
@@ -62,12 +63,14 @@ class ProcessSil(Sil):
         host, port = self._server.host, self._server.port
 
         def config(side: str) -> dict[str, Any]:
-            return {
-                "interface": "socketcand",
-                "channel": f"{self.channel}-{side}",
-                "host": host,
-                "port": port,
-            }
+            return low_latency(
+                {
+                    "interface": "socketcand",
+                    "channel": f"{self.channel}-{side}",
+                    "host": host,
+                    "port": port,
+                }
+            )
 
         def bus(side: str) -> can.BusABC:
             b = can.Bus(**config(side))

@@ -61,7 +61,12 @@ def run(args: argparse.Namespace) -> int:
         node = EcuNode(bus, Codec(), calibration, enabled=not args.off, sync_on=sync)
         announce(f"espsim ecu ready: calibration {calibration.name}")
         run_realtime(
-            [node], args.duration, stop, wake_on=(bus, node) if sync else None, spin=args.spin
+            [node],
+            args.duration,
+            stop,
+            wake_on=(bus, node) if sync else None,
+            spin=args.spin,
+            bus=bus,
         )
     finally:
         bus.shutdown()

@@ -14,6 +14,7 @@ import pytest
 
 from hil.busserver import BusServer
 from hil.canbits import frame_bits
+from hil.lockstep import virtual_buses
 
 
 @pytest.fixture
@@ -292,3 +293,57 @@ def test_arbitration_order_of_standard_and_extended_frames() -> None:
         model.push(frame_id, extended, b"", None, 0.0)  # type: ignore[arg-type]
     order = [heapq.heappop(model.queue).arbitration_id for _ in arrivals]
     assert order == [0x48D, 0x12340000, 0x12345678, 0x123FFFFF]
+
+
+def test_espsim_opens_socketcand_buses_with_nagle_off(server: BusServer) -> None:
+    """python-can's tcp_tune (TCP_NODELAY): without it a second frame sent at once waits for
+    the server's ACK. On for espsim's buses unless the user says otherwise."""
+    import argparse
+
+    from hil.buses import low_latency, open_bus
+
+    assert low_latency({"interface": "socketcand", "host": "h"})["tcp_tune"] is True
+    assert low_latency({"interface": "socketcand", "tcp_tune": False})["tcp_tune"] is False
+    assert "tcp_tune" not in low_latency({"interface": "virtual", "channel": "x"})
+    for given, nodelay in (({}, 1), ({"tcp_tune": False}, 0)):
+        args = argparse.Namespace(
+            interface="socketcand",
+            channel="vcan0",
+            bus_kwargs={"host": "127.0.0.1", "port": server.port, **given},
+        )
+        bus = open_bus(args)
+        try:
+            sock = bus._SocketCanDaemonBus__socket  # type: ignore[attr-defined]
+            assert bool(sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY)) is bool(nodelay)
+        finally:
+            bus.shutdown()
+
+
+@pytest.mark.skipif(not hasattr(socket, "TCP_CORK"), reason="TCP_CORK is Linux's")
+def test_frames_sent_in_one_write_arrive_together(server: BusServer) -> None:
+    """hil.buses.OneWrite holds the first frame back until the block ends (the real-time loops
+    use it for each poll): the server then wakes once and both frames carry one time."""
+    from hil.buses import OneWrite
+
+    a, b = _client(server), _client(server)
+    try:
+        batch = OneWrite(a)
+        assert batch.active
+        batch.begin()
+        a.send(can.Message(arbitration_id=0x090, data=b"\x01", is_extended_id=False))
+        time.sleep(0.05)
+        a.send(can.Message(arbitration_id=0x1A0, data=b"\x02", is_extended_id=False))
+        assert b.recv(0.02) is None  # held back while the block is open
+        batch.end()
+        first, second = b.recv(2.0), b.recv(2.0)
+        assert first is not None and second is not None
+        assert (first.arbitration_id, second.arbitration_id) == (0x090, 0x1A0)
+        assert abs(second.timestamp - first.timestamp) < 0.005  # not 50 ms apart
+    finally:
+        a.shutdown()
+        b.shutdown()
+    with virtual_buses(1) as (bus,):
+        other = OneWrite(bus)
+        assert not other.active
+        other.begin()
+        other.end()  # no-ops

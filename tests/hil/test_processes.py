@@ -110,6 +110,7 @@ def test_a_killed_ecu_stops_the_run_cleanly(tmp_path: Path) -> None:
             ecu = next((k for k in kids if " ecu " in command_line(k)), None)
             time.sleep(0.05)
         assert ecu is not None, "the ECU process never started"
+        assert "tcp_tune=True" in command_line(ecu)  # Nagle off (hil.buses.low_latency)
         time.sleep(1.5)
         kids = _children(proc.pid)
         assert len(kids) == 3  # bus server, plant, ECU
