@@ -136,8 +136,10 @@ def direct_loop(seconds: float = 6.0) -> float:
 
 
 def _lockstep_runs(cfg: RunConfig, repeats: int) -> tuple[list[float], list[float], list[float]]:
-    """``repeats`` lockstep runs: real-time factors of the loop, factors with set-up and
-    evaluation, and every ECU cycle's compute time (s)."""
+    """``repeats`` lockstep runs after one warm-up run: real-time factors of the loop, factors
+    with set-up and evaluation, and every ECU cycle's compute time (s). (A process's first run
+    is ≈ 25 % slower: caches, first calls; it is what ``espsim run --lockstep`` reports.)"""
+    run_lockstep(cfg)
     factors, end_to_end, cycles = [], [], []
     for _ in range(repeats):
         start = time.perf_counter()
