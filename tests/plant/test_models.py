@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import itertools
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -212,3 +215,16 @@ def test_rolling_resistance_and_drag_slow_a_coasting_car() -> None:
     assert load_vehicle("article").resistance.drag_area_m2 == 0.0
     plain = FourWheel(load_vehicle("article"))
     assert plain.step(plain.initial_state(30.0), Inputs(), DT).ax == 0.0
+
+
+def test_the_models_load_without_the_can_stack(tmp_path: Path) -> None:
+    """Pure models: importing them must not drag in cantools or python-can (dbc loads its
+    names on first use)."""
+    code = (
+        "import sys, plant.models.four_wheel, plant.models.bicycle, ecu.kalman; "
+        "print(sorted(m for m in ('cantools', 'can') if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "[]"
