@@ -147,6 +147,53 @@ class Child:
         return self.proc.returncode
 
 
+def plant_arguments(
+    scenario: str,
+    vehicle: str,
+    bus: dict[str, Any],
+    *,
+    seed: int,
+    duration: float,
+    mu: float | None,
+    esp: bool,
+    truth: Path | None = None,
+    summary: Path | None = None,
+) -> list[str]:
+    """``espsim plant`` arguments of a run's plant process: it holds the car at the end, and
+    with an ECU it starts on the ECU's first brake request."""
+    return [
+        "plant",
+        "--scenario",
+        scenario,
+        "--vehicle",
+        vehicle,
+        *(["--mu", repr(mu)] if mu is not None else []),
+        "--seed",
+        str(seed),
+        "--duration",
+        repr(duration),
+        *(["--truth", str(truth)] if truth is not None else []),
+        *(["--summary", str(summary)] if summary is not None else []),
+        "--hold",
+        *(["--start-on", "ESP_BrakeRequest"] if esp else []),
+        *bus_arguments(bus),
+    ]
+
+
+def ecu_arguments(
+    calibration: str, bus: dict[str, Any], *, off: bool = False, summary: Path | None = None
+) -> list[str]:
+    """``espsim ecu`` arguments of a run's ECU process."""
+    return [
+        "ecu",
+        "--calibration",
+        calibration,
+        *(["--off"] if off else []),
+        *(["--summary", str(summary)] if summary is not None else []),
+        *bus_arguments(bus),
+    ]
+
+
 def bus_arguments(config: dict[str, Any]) -> list[str]:
     """python-can settings as the ``-i/-c/-b/--bus-kwargs`` arguments of a child."""
     args: list[str] = []
@@ -211,30 +258,20 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                     "port": int(port),
                 }
             bus = low_latency(bus)
-            bus_args = bus_arguments(bus)
             with _recording(bus, trace, writer):
                 plant = Child(
                     "plant",
-                    [
-                        "plant",
-                        "--scenario",
+                    plant_arguments(
                         cfg.scenario_source,
-                        "--vehicle",
                         cfg.vehicle_source,
-                        "--mu",
-                        repr(cfg.vehicle.road.mu),
-                        "--seed",
-                        str(cfg.seed),
-                        "--duration",
-                        repr(cfg.duration),
-                        "--truth",
-                        str(work / "truth.npz"),
-                        "--summary",
-                        str(work / "plant.json"),
-                        "--hold",
-                        *(["--start-on", "ESP_BrakeRequest"] if cfg.esp else []),
-                        *bus_args,
-                    ],
+                        bus,
+                        seed=cfg.seed,
+                        duration=cfg.duration,
+                        mu=cfg.vehicle.road.mu,
+                        esp=cfg.esp,
+                        truth=work / "truth.npz",
+                        summary=work / "plant.json",
+                    ),
                     work,
                 )
                 children.append(plant)
@@ -243,14 +280,7 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                 if cfg.esp:  # the plant starts its scenario on the ECU's first brake request
                     ecu = Child(
                         "ecu",
-                        [
-                            "ecu",
-                            "--calibration",
-                            cfg.calibration_source,
-                            "--summary",
-                            str(work / "ecu.json"),
-                            *bus_args,
-                        ],
+                        ecu_arguments(cfg.calibration_source, bus, summary=work / "ecu.json"),
                         work,
                     )
                     children.append(ecu)

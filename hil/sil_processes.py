@@ -20,7 +20,7 @@ import can
 from .buses import low_latency
 from .busserver import BusServer
 from .gateway import Gateway
-from .processes import Child, bus_arguments
+from .processes import Child, ecu_arguments, plant_arguments
 from .run import Recorder
 from .sil import Sil, SilConfig
 
@@ -84,28 +84,16 @@ class ProcessSil(Sil):
         self.can_bus = test_bus
         work = Path(self._work.name)
         scenario = cfg.scenario
-        self._args["plant"] = [
-            "plant",
-            "--scenario",
+        self._args["plant"] = plant_arguments(
             scenario,
-            "--vehicle",
             cfg.vehicle,
-            "--seed",
-            str(cfg.seed),
-            "--duration",
-            "3600",
-            "--hold",
-            *(["--mu", repr(cfg.mu)] if cfg.mu is not None else []),
-            *(["--start-on", "ESP_BrakeRequest"] if cfg.esp else []),
-            *bus_arguments(config("plant")),
-        ]
-        self._args["ecu"] = [
-            "ecu",
-            "--calibration",
-            calibration,
-            *([] if cfg.esp else ["--off"]),
-            *bus_arguments(config("ecu")),
-        ]
+            config("plant"),
+            seed=cfg.seed,
+            duration=3600.0,
+            mu=cfg.mu,
+            esp=cfg.esp,
+        )
+        self._args["ecu"] = ecu_arguments(calibration, config("ecu"), off=not cfg.esp)
         self._spawn_threads()  # until the processes are ready, ``now`` stays 0
         self.children["plant"] = Child("plant", self._args["plant"], work)
         self.children["plant"].wait_line("espsim plant ready")
