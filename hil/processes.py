@@ -220,14 +220,9 @@ def _recording(
     bus = can.Bus(**config)
     recorder = Recorder(bus, trace, writer)
     stop = threading.Event()
-
-    def loop() -> None:
-        while not stop.is_set():
-            msg = bus.recv(timeout=0.05)
-            if msg is not None:
-                recorder.take(msg)
-
-    thread = threading.Thread(target=loop, name="espsim-recorder", daemon=True)
+    thread = threading.Thread(
+        target=recorder.record_until, args=(stop,), name="espsim-recorder", daemon=True
+    )
     thread.start()
     try:
         yield stop

@@ -4,7 +4,9 @@
 from __future__ import annotations
 
 import math
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -95,6 +97,27 @@ class Recorder:
         self.trace.on_frame(msg, msg.timestamp if now is None else now)
         if self.writer is not None:
             self.writer.on_message_received(msg)
+
+    def record_until(
+        self,
+        stop: threading.Event,
+        lock: threading.Lock | None = None,
+        clock: Callable[[], float] | None = None,
+    ) -> None:
+        """A recording thread's loop: take every frame until ``stop``. ``clock`` (s) re-times
+        each frame as it arrives; ``lock`` is held while it is recorded."""
+        recv = self.bus.recv
+        while not stop.is_set():
+            msg = recv(timeout=0.05)
+            if msg is None:
+                continue
+            if clock is not None:
+                msg.timestamp = clock()
+            if lock is None:
+                self.take(msg)
+            else:
+                with lock:
+                    self.take(msg)
 
 
 def open_log(path: Path | None) -> can.Listener | None:

@@ -124,14 +124,8 @@ class ProcessSil(Sil):
                 else:
                     next_tick = time.monotonic()
 
-        def recorder_loop() -> None:
-            bus = self.recorder.bus
-            while not self._stop.is_set():
-                msg = bus.recv(timeout=0.05)
-                if msg is not None:
-                    msg.timestamp = self.now  # seconds since the rig started, like the faults
-                    with self._lock:
-                        self.recorder.take(msg)
+        def recorder_loop() -> None:  # frames timed like the faults: seconds since the start
+            self.recorder.record_until(self._stop, self._lock, lambda: self.now)
 
         for target, name in (
             (gateway_loop, "espsim-sil-gateway"),
