@@ -62,13 +62,18 @@ class OneWrite:
         self.active = self._sock is not None
 
     def begin(self) -> None:
-        if self._sock is not None:
-            self._sock.setsockopt(socket.IPPROTO_TCP, self._cork, 1)
+        self._set(1)
 
     def end(self) -> None:
         """Send what was held back, at once."""
+        self._set(0)
+
+    def _set(self, value: int) -> None:
         if self._sock is not None:
-            self._sock.setsockopt(socket.IPPROTO_TCP, self._cork, 0)
+            try:
+                self._sock.setsockopt(socket.IPPROTO_TCP, self._cork, value)
+            except OSError:  # closed under us: the bus reports that itself on its next send
+                self._sock = None
 
 
 def open_bus(args: argparse.Namespace) -> can.BusABC:

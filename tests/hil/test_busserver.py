@@ -342,6 +342,8 @@ def test_frames_sent_in_one_write_arrive_together(server: BusServer) -> None:
     finally:
         a.shutdown()
         b.shutdown()
+    batch.begin()  # its socket is closed now: no error from here, the bus reports it
+    batch.end()
     with virtual_buses(1) as (bus,):
         other = OneWrite(bus)
         assert not other.active
