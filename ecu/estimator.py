@@ -69,7 +69,7 @@ class LinearKalman:
         self.model = Bicycle.nominal(vehicle, cal.cornering_stiffness_scale)
         self.cal = cal
         self.backend = backend
-        p0 = ((cal.initial_variance_vy, 0.0), (0.0, cal.initial_variance_r))
+        p0 = self._p0 = ((cal.initial_variance_vy, 0.0), (0.0, cal.initial_variance_r))
         self._var_yaw = cal.yaw_rate_noise_rad_s**2
         self._var_ay = cal.lat_accel_noise_m_s2**2
         self.filter: Kalman2 | None = None
@@ -93,12 +93,11 @@ class LinearKalman:
 
     def reset(self, vy: float, r: float) -> None:
         """Restart from state (vy, r) with the initial covariance."""
-        p0 = ((self.cal.initial_variance_vy, 0.0), (0.0, self.cal.initial_variance_r))
         if self.kf is not None:
             self.kf.x = np.array(((vy,), (r,)))
-            self.kf.P = np.array(p0)
+            self.kf.P = np.array(self._p0)
         else:
-            self.filter = Kalman2((vy, r), p0)
+            self.filter = Kalman2((vy, r), self._p0)
 
     def step(
         self,

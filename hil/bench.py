@@ -279,11 +279,9 @@ def _process_run(seconds: float) -> dict[str, Any]:
             deviations[spec.name] = np.abs(np.diff(t) - spec.cycle_time_s).tolist()
     imu = trace.times("IMU_YawRateAccel")
     brake = trace.times("ESP_BrakeRequest")
-    latencies = []
-    for tb in brake:
-        i = np.searchsorted(imu, tb) - 1
-        if i >= 0:
-            latencies.append(float(tb - imu[i]))
+    before = np.searchsorted(imu, brake) - 1  # the IMU frame each brake request followed
+    after_one = before >= 0
+    latencies = (brake[after_one] - imu[before[after_one]]).tolist()
     lost = {k: v["lost"] + v["missing"] for k, v in report["frames"].items()}
     return {"latencies": latencies, "deviations": deviations, "lost": lost, "report": report}
 

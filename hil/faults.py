@@ -53,6 +53,8 @@ class FaultInjector:
     def __init__(self, codec: Codec, seed: int = 0) -> None:
         self.codec = codec
         self.faults: list[Fault] = []
+        self._rules: list[functools.partial[Any]] = []
+        """One gateway rule per fault, made when it is added (not per frame)."""
         self._tx = codec.transmitter()
         self._rng = random.Random(seed)
         self._frozen: dict[int, dict[str, Any]] = {}
@@ -66,11 +68,14 @@ class FaultInjector:
             if fault.signal is not None:
                 spec.signal(fault.signal)  # a clear error for a signal the message lacks
             fault.frame_ids = frozenset({spec.frame_id})
+        elif fault.kind == "bus_off":
+            fault.frame_ids = self.node_frame_ids(str(fault.params["node"]))
         if fault.duration_s is not None and not fault.duration_s > 0:
             raise ValueError(f"duration must be > 0 s, got {fault.duration_s!r}")
         if fault.count is not None and fault.count < 1:
             raise ValueError(f"count must be >= 1, got {fault.count!r}")
         self.faults.append(fault)
+        self._rules.append(functools.partial(self._fault_rule, fault))
         return fault
 
     def node_frame_ids(self, node: str) -> frozenset[int]:
@@ -83,8 +88,7 @@ class FaultInjector:
 
     # -- the rule ------------------------------------------------------------------------
     def __call__(self, msg: can.Message, now: float) -> can.Message | tuple[Any, float] | None:
-        rules = [functools.partial(self._fault_rule, fault) for fault in self.faults]
-        out, delay = apply_rules(rules, msg, now)
+        out, delay = apply_rules(self._rules, msg, now)
         if out is not None and delay > 0:
             return out, delay
         return out

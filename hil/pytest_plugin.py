@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING, Any
 
 import pytest
 
+from dbc.e2e import COUNTER_MODULO
+
 from .procfs import child_processes
 
 if TYPE_CHECKING:  # the plugin loads with every pytest run: the SIL only when a test asks
@@ -130,11 +132,11 @@ class Frames:
     def _values(
         self, message: str, values: Mapping[str, Any] | None, signals: dict[str, Any]
     ) -> dict[str, Any]:
-        seen = self.sil.trace.rx[message].counter
-        if seen is not None:  # continue the sender's sequence
-            self.tx.set_next_counter(message, (seen + 1) % 16)
+        state = self.sil.trace.rx[message]
+        if state.counter is not None:  # continue the sender's sequence
+            self.tx.set_next_counter(message, (state.counter + 1) % COUNTER_MODULO)
         spec = self.sil.codec.network.message(message)
-        last = self.sil.trace.rx[message].values
+        last = state.values
         out: dict[str, Any] = {}
         for sig in spec.signals:  # unspecified signals: last value seen, else 0 within range
             default = last.get(sig.name, min(max(0.0, sig.minimum), sig.maximum))
@@ -144,7 +146,6 @@ class Frames:
         return out
 
     def _send(self, msg: can.Message) -> can.Message:
-
         self.sil.start()
         assert self.sil.can_bus is not None
         msg.timestamp = self.sil.now
@@ -366,11 +367,7 @@ class Faults:
 
     def bus_off(self, node: str, start: float, duration: float | None = None) -> Fault:
         """A node (SAS, IMU, WSS, HCU, ESP) goes bus-off: none of its frames arrive."""
-        from .faults import Fault
-
-        fault = Fault("bus_off", None, start, duration, None, params={"node": node})
-        fault.frame_ids = self.sil.injector.node_frame_ids(node)
-        return self.sil.injector.add(fault)
+        return self._add("bus_off", None, start, duration, None, node=node)
 
 
 @pytest.fixture

@@ -108,7 +108,7 @@ def run_realtime(
             precise = due is not None and due <= next_tick + 1e-9
             clock.sleep_until(next_tick, SPIN_S if precise else 0.0)
             continue
-        bus, taker = wake_on
+        wake_bus, taker = wake_on
         now = clock.now()
         spin_from = spin_until = next_tick
         if due is not None and now <= due + SPIN_GRACE_S:  # a frame is expected about now
@@ -116,9 +116,9 @@ def run_realtime(
             spin_until = min(next_tick, due + SPIN_GRACE_S)
         msg = None
         if spin_from > now:
-            msg = bus.recv(timeout=spin_from - now)
+            msg = wake_bus.recv(timeout=spin_from - now)
         while msg is None and clock.now() < spin_until:
-            msg = bus.recv(timeout=0.0)
+            msg = wake_bus.recv(timeout=0.0)
         if msg is not None:
             taker.on_frame(msg, clock.now())
     return now

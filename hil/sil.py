@@ -32,6 +32,7 @@ from .scenario import load_scenario, on_road
 from .trace import Trace
 
 STATES = {s.name.capitalize(): s for s in EspState}
+_STATE_NAMES = {int(s): n for n, s in STATES.items()}
 
 
 class ExpectationError(AssertionError):
@@ -186,15 +187,18 @@ class Sil:
         if state not in STATES:
             raise ValueError(f"unknown ESP state {state!r}; states: {', '.join(STATES)}")
         value = int(STATES[state])
-        names = {int(s): n for n, s in STATES.items()}
         self._wait_for(
             "ESP_Status",
             "ESP_State",
             lambda v: int(v) == value,
             f"{state} ({value})",
             within,
-            names,
+            _STATE_NAMES,
         )
+
+    def _stale_after(self, message: str) -> float:
+        """s: a value older than this (the message's timeout) no longer counts."""
+        return self.codec.network.message(message).default_timeout_s or 1.0
 
     def _wait_for(
         self,
@@ -206,8 +210,7 @@ class Sil:
         names: dict[int, str] | None = None,
     ) -> float:
         start = self.now
-        spec = self.codec.network.message(message)
-        stale_after = spec.default_timeout_s or 1.0
+        stale_after = self._stale_after(message)
 
         def holds() -> bool:  # the latest value, if it is not older than the message timeout
             last = self.last(message, signal)
@@ -261,7 +264,7 @@ class Sil:
         if not t.size:
             return text + "no frame of the message was accepted at all"
         text += f"last seen {show(v[-1])} at t={t[-1]:.3f} s"
-        stale_after = self.codec.network.message(message).default_timeout_s or 1.0
+        stale_after = self._stale_after(message)
         if self.now - t[-1] > stale_after:
             text += f" (older than the {stale_after * 1000:g} ms timeout: stale)"
         if seen.size:

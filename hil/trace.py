@@ -12,8 +12,6 @@ import numpy as np
 
 from dbc import Codec, MessageStatus, Receiver
 
-_USABLE = (MessageStatus.OK, MessageStatus.LOST_FRAMES)
-
 
 class Trace:
     """Listens to frames (``on_frame``) and keeps the accepted ones' values, per message.
@@ -49,7 +47,7 @@ class Trace:
         while pending:
             msg, now = pending.popleft()
             status = rx.receive(msg, now)
-            if status in _USABLE:
+            if status is not None and status.usable:
                 spec = by_id(msg.arbitration_id)
                 assert spec is not None
                 times.setdefault(spec.name, []).append(now)
@@ -92,11 +90,9 @@ class Trace:
         out = {}
         for state in self.rx:  # decodes what is pending
             counts = state.counts
-            accepted = counts[MessageStatus.OK] + counts[MessageStatus.LOST_FRAMES]
+            accepted = sum(n for s, n in counts.items() if s.usable)
             rejected = sum(
-                n
-                for s, n in counts.items()
-                if s not in (MessageStatus.OK, MessageStatus.LOST_FRAMES, MessageStatus.TIMEOUT)
+                n for s, n in counts.items() if not s.usable and s is not MessageStatus.TIMEOUT
             )
             out[state.name] = {
                 "received": accepted,
