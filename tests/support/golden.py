@@ -1,0 +1,75 @@
+"""Golden lockstep runs: digests of the bus log and the plant's true states of a few runs.
+
+``tests/hil/data/golden_lockstep.json`` holds the digests recorded before the hil/ carve
+(issue 12); a later change that moves a frame by one bit, or a state by one ulp, fails
+``tests/hil/test_golden.py``. Regenerate only for a deliberate change of behaviour:
+``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+from ecu.calibration import load_calibration
+from hil.run import RunConfig, metrics, run_lockstep
+from hil.scenario import load_scenario
+from hil.trace import TRUTH_FIELDS
+from plant.vehicle import load_vehicle
+
+# (scenario, vehicle, calibration, esp, bus, seed)
+RUNS = [
+    ("sine-with-dwell", "sedan", "sedan", True, "inproc", 0),
+    ("sine-with-dwell", "sedan", "sedan", False, "virtual", 3),
+    ("split-mu-braking", "sedan", "sedan", True, "inproc", 1),
+    ("double-lane-change", "article", "article", True, "inproc", 2),
+    ("step-steer", "article", "article", True, "virtual", 0),
+]
+# ESP_Monitor (0x1A8) carries the ECU's measured compute time: the one wall-clock signal
+WALL_CLOCK_FRAME = " 1A8#"
+WALL_CLOCK_METRICS = ("wall_time_s", "real_time_factor")
+
+
+def digest(scenario: str, vehicle: str, calibration: str, esp: bool, bus: str, seed: int) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "run.log"
+        cfg = RunConfig(
+            load_scenario(scenario),
+            load_vehicle(vehicle),
+            load_calibration(calibration),
+            esp=esp,
+            seed=seed,
+            bus=bus,
+            log_path=log,
+        )
+        result = run_lockstep(cfg)
+        lines = [x for x in log.read_text().splitlines() if WALL_CLOCK_FRAME not in x]
+    if bus == "virtual":  # python-can's virtual bus: wall-clock times
+        lines = [" ".join(x.split()[2:]) for x in lines]  # and its channel names are unique
+    truth = hashlib.sha256()
+    for name in TRUTH_FIELDS:
+        truth.update(result.truth.array(name).tobytes())
+    report = metrics(cfg, result)
+    for key in WALL_CLOCK_METRICS:
+        report.pop(key, None)
+    report["ecu"].pop("cycle_ms", None)  # measured compute time
+    report["ecu"].pop("deadline_overruns", None)  # from measured compute time
+    return {
+        "run": [scenario, vehicle, calibration, esp, bus, seed],
+        "frames": len(lines),
+        "log": hashlib.sha256("\n".join(lines).encode()).hexdigest(),
+        "truth": truth.hexdigest(),
+        "metrics": hashlib.sha256(json.dumps(report, sort_keys=True).encode()).hexdigest(),
+    }
+
+
+def main() -> None:
+    json.dump([digest(*run) for run in RUNS], sys.stdout, indent=1)
+    print()
+
+
+if __name__ == "__main__":
+    main()
