@@ -3,6 +3,11 @@
 mypyc turns the same, type-annotated Python source into C extensions (about twice as fast
 here); nothing is written twice. Every other setting is in ``pyproject.toml``.
 
+The repository keeps the top-level folders ``dbc/``, ``ecu/``, ``plant/`` and ``hil/``; they
+install as ``espsim.dbc``, ``espsim.ecu``, ``espsim.plant`` and ``espsim.hil`` (a package-dir
+mapping; ``espsim`` itself is a namespace package). mypyc names a module by its place in the
+file tree, so it compiles a copy staged as ``build/mypyc-stage/espsim/...``.
+
 - ``ESPSIM_COMPILE=0`` at install time builds pure Python (no C compiler needed).
 - Editable installs (``pip install -e .``) are pure Python, so an edited module takes effect
   without rebuilding.
@@ -13,9 +18,11 @@ here); nothing is written twice. Every other setting is in ``pyproject.toml``.
 from __future__ import annotations
 
 import os
+import shutil
 import sys
+from pathlib import Path
 
-from setuptools import setup
+from setuptools import find_packages, setup
 from setuptools.command.build_ext import build_ext
 from setuptools.errors import BaseError, CCompilerError
 
@@ -52,11 +59,11 @@ COMPILED = [
     "plant/models/state.py",
     "plant/models/tires.py",
     # the lockstep loop, its bus and its recorder; the modelled bus's frame lengths
-    "hil/canbits.py",
-    "hil/clock.py",
-    "hil/inproc.py",
-    "hil/lockstep.py",
-    "hil/trace.py",
+    "hil/bus/canbits.py",
+    "hil/bus/inproc.py",
+    "hil/loop/clock.py",
+    "hil/loop/lockstep.py",
+    "hil/report/trace.py",
 ]
 
 
@@ -83,10 +90,34 @@ class BuildExt(build_ext):
             ) from exc
 
 
+TOP_LEVEL = ("dbc", "ecu", "plant", "hil")
+NAMESPACE = "espsim"
+STAGE = Path("build") / "mypyc-stage"
+
+
+def _stage() -> Path:
+    """A copy of the sources laid out as the installed ``espsim`` namespace, for mypyc."""
+    shutil.rmtree(STAGE, ignore_errors=True)
+    for top in TOP_LEVEL:
+        shutil.copytree(top, STAGE / NAMESPACE / top, ignore=shutil.ignore_patterns("__pycache__"))
+    return STAGE
+
+
 ext_modules = []
 if _compile():
     from mypyc.build import mypycify
 
-    ext_modules = mypycify(COMPILED, opt_level="3")
+    stage = _stage()
+    os.environ["MYPYPATH"] = str(stage)  # with --explicit-package-bases: espsim.dbc.codec, ...
+    ext_modules = mypycify(
+        [str(stage / NAMESPACE / path) for path in COMPILED] + ["--explicit-package-bases"],
+        opt_level="3",
+    )
 
-setup(ext_modules=ext_modules, cmdclass={"build_ext": BuildExt})
+packages = find_packages(include=[f"{top}*" for top in TOP_LEVEL])
+setup(
+    packages=[f"{NAMESPACE}.{package}" for package in packages],
+    package_dir={f"{NAMESPACE}.{top}": top for top in TOP_LEVEL},
+    ext_modules=ext_modules,
+    cmdclass={"build_ext": BuildExt},
+)

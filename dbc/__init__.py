@@ -9,22 +9,22 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from . import pure_python  # noqa: F401  # first: ESPSIM_PURE_PYTHON acts on every import
+from espsim.dbc import pure_python  # noqa: F401  # first: ESPSIM_PURE_PYTHON acts on every import
 
 if TYPE_CHECKING:
-    from .codec import Codec
-    from .e2e import Profile2, profile2_crc
-    from .errors import (
+    from espsim.dbc.codec import Codec
+    from espsim.dbc.e2e import Profile2, profile2_crc
+    from espsim.dbc.errors import (
         EspsimError,
         NetworkDefinitionError,
         SignalError,
         SignalRangeError,
         UnknownMessageError,
     )
-    from .network import DBC_PATH, load_database, load_network
-    from .receive import MessageState, MessageStatus, Receiver
-    from .spec import MessageSpec, Network, SignalSpec
-    from .transmit import Transmitter
+    from espsim.dbc.network import DBC_PATH, load_database, load_network
+    from espsim.dbc.receive import MessageState, MessageStatus, Receiver
+    from espsim.dbc.spec import MessageSpec, Network, SignalSpec
+    from espsim.dbc.transmit import Transmitter
 
 _WHERE = {
     "Codec": "codec",

@@ -5,9 +5,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
-from .network import load_network
-from .receive import Receiver
-from .transmit import Transmitter
+from espsim.dbc.network import load_network
+from espsim.dbc.receive import Receiver
+from espsim.dbc.transmit import Transmitter
 
 
 class Codec:

@@ -9,8 +9,8 @@ import cantools
 from cantools.database.can import Database
 from cantools.database.errors import Error as CantoolsError
 
-from .errors import NetworkDefinitionError
-from .spec import Network
+from espsim.dbc.errors import NetworkDefinitionError
+from espsim.dbc.spec import Network
 
 #: The packaged DBC file (installed with the ``dbc`` package, also by a non-editable install).
 DBC_PATH: Path = Path(__file__).resolve().parent / "esp.dbc"

@@ -20,7 +20,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
-from .errors import ParameterError
+from espsim.dbc.errors import ParameterError
 
 if sys.version_info >= (3, 11):
     import tomllib

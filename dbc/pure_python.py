@@ -10,13 +10,15 @@ source-only finder in front of Python's import system. Never compiled itself.
 from __future__ import annotations
 
 import importlib.machinery
+import importlib.util
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from types import ModuleType
 
-PACKAGES = ("dbc", "ecu", "plant", "hil")
+NAMESPACE = "espsim"
+PACKAGES = tuple(f"{NAMESPACE}.{top}" for top in ("dbc", "ecu", "plant", "hil"))
 ENVIRONMENT_VARIABLE = "ESPSIM_PURE_PYTHON"
 _SOURCE_ONLY = (importlib.machinery.SourceFileLoader, importlib.machinery.SOURCE_SUFFIXES)
 
@@ -28,13 +30,18 @@ class SourceFinder:
     def find_spec(
         cls, fullname: str, path: Sequence[str] | None = None, target: ModuleType | None = None
     ) -> importlib.machinery.ModuleSpec | None:
-        if path is None or fullname.partition(".")[0] not in PACKAGES:
+        if path is None or not _ours(fullname):
             return None
         for entry in path:
             spec = importlib.machinery.FileFinder(entry, _SOURCE_ONLY).find_spec(fullname, target)
             if spec is not None:
                 return spec
         return None
+
+
+def _ours(fullname: str) -> bool:
+    """``fullname`` is a module of one of espsim's packages (or the package itself)."""
+    return any(fullname == p or fullname.startswith(p + ".") for p in PACKAGES)
 
 
 def pure_python_requested() -> bool:
@@ -48,8 +55,7 @@ def compiled_modules() -> list[str]:
     return sorted(
         name
         for name, module in list(sys.modules.items())
-        if name.partition(".")[0] in PACKAGES
-        and str(getattr(module, "__file__", "") or "").endswith(suffixes)
+        if _ours(name) and str(getattr(module, "__file__", "") or "").endswith(suffixes)
     )
 
 
@@ -58,7 +64,7 @@ def installed_compiled_modules() -> list[str]:
     suffixes = importlib.machinery.EXTENSION_SUFFIXES  # the longest, most specific first
     found = []
     for package in PACKAGES:
-        spec = importlib.machinery.PathFinder.find_spec(package)
+        spec = importlib.util.find_spec(package)
         if spec is None or not spec.submodule_search_locations:
             continue
         for root in spec.submodule_search_locations:

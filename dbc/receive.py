@@ -16,9 +16,9 @@ from typing import cast
 import can
 from cantools.database.errors import DecodeError
 
-from .e2e import COUNTER_BYTE, COUNTER_MASK, CounterCheck
-from .errors import UnknownMessageError
-from .spec import MessageSpec, Network
+from espsim.dbc.e2e import COUNTER_BYTE, COUNTER_MASK, CounterCheck
+from espsim.dbc.errors import UnknownMessageError
+from espsim.dbc.spec import MessageSpec, Network
 
 
 class MessageStatus(enum.Enum):

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 
 from cantools.database.can import Database, Message, Signal
 
-from .e2e import COUNTER_MODULO, Profile2, parse_data_id_list
-from .errors import NetworkDefinitionError, UnknownMessageError
+from espsim.dbc.e2e import COUNTER_MODULO, Profile2, parse_data_id_list
+from espsim.dbc.errors import NetworkDefinitionError, UnknownMessageError
 
 E2E_PROFILE_ATTRIBUTE = "E2E_Profile"
 E2E_DATA_IDS_ATTRIBUTE = "E2E_DataIDList"

@@ -6,9 +6,9 @@ from collections.abc import Mapping
 
 import can
 
-from .e2e import COUNTER_MODULO
-from .errors import SignalError, SignalRangeError
-from .spec import MessageSpec, Network, SignalSpec
+from espsim.dbc.e2e import COUNTER_MODULO
+from espsim.dbc.errors import SignalError, SignalRangeError
+from espsim.dbc.spec import MessageSpec, Network, SignalSpec
 
 Value = float | int | str
 """A physical signal value, or the name of one of its value-table entries."""

@@ -1,3 +1,3 @@
 """The ESP ECU: input validation, state estimation, reference model, controller, allocation."""
 
-import dbc.pure_python  # noqa: F401  # first: ESPSIM_PURE_PYTHON acts on every import
+import espsim.dbc.pure_python  # noqa: F401  # first: ESPSIM_PURE_PYTHON acts on every import

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from .calibration import Allocation, NominalVehicle
+from espsim.ecu.calibration import Allocation, NominalVehicle
 
 GRAVITY = 9.81
 Wheels = tuple[float, float, float, float]

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from dbc.errors import ParameterError
-from dbc.paramfile import (
+from espsim.dbc.errors import ParameterError
+from espsim.dbc.paramfile import (
     above_below,
     between,
     build,

@@ -7,9 +7,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .calibration import Controller as ControllerCal
-from .gains import GainSchedule
-from .reference import Target
+from espsim.ecu.calibration import Controller as ControllerCal
+from espsim.ecu.gains import GainSchedule
+from espsim.ecu.reference import Target
 
 
 class Command(NamedTuple):

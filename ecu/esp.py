@@ -13,15 +13,15 @@ from typing import NamedTuple
 
 from mypy_extensions import mypyc_attr
 
-from .allocation import ZERO4, Wheels, allocate, brake_yaw_moment, rate_limit
-from .calibration import Calibration
-from .control import YawController
-from .diagnostics import Debounce, DtcMemory
-from .estimator import Estimate, make_estimator
-from .gains import GainSchedule
-from .model import Bicycle
-from .reference import FrictionEstimate, ReferenceModel, Target, desired_yaw_rate
-from .speed import SpeedEstimator
+from espsim.ecu.allocation import ZERO4, Wheels, allocate, brake_yaw_moment, rate_limit
+from espsim.ecu.calibration import Calibration
+from espsim.ecu.control import YawController
+from espsim.ecu.diagnostics import Debounce, DtcMemory
+from espsim.ecu.estimator import Estimate, make_estimator
+from espsim.ecu.gains import GainSchedule
+from espsim.ecu.model import Bicycle
+from espsim.ecu.reference import FrictionEstimate, ReferenceModel, Target, desired_yaw_rate
+from espsim.ecu.speed import SpeedEstimator
 
 GRAVITY = 9.81
 KPH = 3.6

@@ -15,10 +15,10 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from filterpy.kalman import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from .calibration import Estimator as EstimatorCal
-from .calibration import NominalVehicle
-from .kalman import Kalman2
-from .model import Bicycle, discretise
+from espsim.ecu.calibration import Estimator as EstimatorCal
+from espsim.ecu.calibration import NominalVehicle
+from espsim.ecu.kalman import Kalman2
+from espsim.ecu.model import Bicycle, discretise
 
 GRAVITY = 9.81
 MIN_SPEED = 3.0

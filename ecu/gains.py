@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
-from .calibration import Controller, NominalVehicle
-from .model import Bicycle
+from espsim.ecu.calibration import Controller, NominalVehicle
+from espsim.ecu.model import Bicycle
 
 
 def lqr_gain(

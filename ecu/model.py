@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .calibration import NominalVehicle
+from espsim.ecu.calibration import NominalVehicle
 
 Vec2 = tuple[float, float]
 Mat2 = tuple[Vec2, Vec2]

@@ -19,11 +19,10 @@ from collections.abc import Callable
 
 import can
 
-from dbc import Codec, MessageState
-from dbc.spec import MessageSpec
-
-from .calibration import Calibration
-from .esp import EspFunction, EspInputs, EspOutputs, EspState, InputHealth
+from espsim.dbc import Codec, MessageState
+from espsim.dbc.spec import MessageSpec
+from espsim.ecu.calibration import Calibration
+from espsim.ecu.esp import EspFunction, EspInputs, EspOutputs, EspState, InputHealth
 
 log = logging.getLogger(__name__)
 

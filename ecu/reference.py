@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .calibration import Reference as ReferenceCal
-from .model import Bicycle, discretise
+from espsim.ecu.calibration import Reference as ReferenceCal
+from espsim.ecu.model import Bicycle, discretise
 
 GRAVITY = 9.81
 

@@ -7,22 +7,22 @@ import importlib
 import sys
 from collections.abc import Callable, Sequence
 
-from dbc.errors import EspsimError
+from espsim.dbc.errors import EspsimError
 
 #: Subcommand modules, in the order ``espsim --help`` lists them. Each defines
 #: ``add_subparser(subparsers)`` and sets ``func`` (namespace -> exit code) as its default.
 COMMAND_MODULES: tuple[str, ...] = (
-    "hil.commands.dbc_table",
-    "hil.commands.analyze",
-    "hil.commands.calibrate",
-    "hil.commands.run",
-    "hil.commands.bus",
-    "hil.commands.plant",
-    "hil.commands.ecu",
-    "hil.commands.dump",
-    "hil.commands.scenarios",
-    "hil.commands.series",
-    "hil.commands.bench",
+    "espsim.hil.commands.dbc_table",
+    "espsim.hil.commands.analyze",
+    "espsim.hil.commands.calibrate",
+    "espsim.hil.commands.run",
+    "espsim.hil.commands.bus",
+    "espsim.hil.commands.plant",
+    "espsim.hil.commands.ecu",
+    "espsim.hil.commands.dump",
+    "espsim.hil.commands.scenarios",
+    "espsim.hil.commands.series",
+    "espsim.hil.commands.bench",
 )
 
 
@@ -38,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
         ver = version("espsim")
     except PackageNotFoundError:
         ver = "unknown"
-    from dbc.pure_python import build_info
+    from espsim.dbc.pure_python import build_info
 
     info = build_info()
     if info["compiled"]:

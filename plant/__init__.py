@@ -1,3 +1,3 @@
 """The plant: vehicle dynamics, tires, brake hydraulics and sensors."""
 
-import dbc.pure_python  # noqa: F401  # first: ESPSIM_PURE_PYTHON acts on every import
+import espsim.dbc.pure_python  # noqa: F401  # first: ESPSIM_PURE_PYTHON acts on every import

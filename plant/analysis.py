@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .models import BilinearBicycle, Inputs, LinearBicycle, bicycle_matrices
-from .vehicle import Vehicle
+from espsim.plant.models import BilinearBicycle, Inputs, LinearBicycle, bicycle_matrices
+from espsim.plant.vehicle import Vehicle
 
 
 def kph_to_mps(kph: float) -> float:

@@ -10,7 +10,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from .models.state import VehicleState, Wheels
+from espsim.plant.models.state import VehicleState, Wheels
 
 Profile = Callable[[float], float]
 

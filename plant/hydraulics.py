@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .models.state import ZERO4, Wheels
-from .vehicle import Hydraulics as HydraulicsParams
+from espsim.plant.models.state import ZERO4, Wheels
+from espsim.plant.vehicle import Hydraulics as HydraulicsParams
 
 SETTLED_BAR = 0.05
 """bar: closer than this to its target a wheel pressure is at the target (half the DBC step)."""

@@ -11,13 +11,12 @@ import math
 
 import can
 
-from dbc import Codec, MessageStatus
-from dbc.spec import MessageSpec
-
-from .models.state import WHEEL_NAMES
-from .sensors import Sensor
-from .simulation import PlantSimulation
-from .vehicle import SensorError
+from espsim.dbc import Codec, MessageStatus
+from espsim.dbc.spec import MessageSpec
+from espsim.plant.models.state import WHEEL_NAMES
+from espsim.plant.sensors import Sensor
+from espsim.plant.simulation import PlantSimulation
+from espsim.plant.vehicle import SensorError
 
 REQUEST = "ESP_BrakeRequest"
 TRANSMITTED = ("SAS_SteeringAngle", "IMU_YawRateAccel", "WSS_WheelSpeeds", "HCU_BrakePressure")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import random
 from collections import deque
 
-from .vehicle import SensorError
+from espsim.plant.vehicle import SensorError
 
 
 class Sensor:

@@ -9,11 +9,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from .driver import DriverInput
-from .hydraulics import RequestWatchdog, follow_pressures
-from .models import DEFAULT_MODEL, Inputs, VehicleModel, VehicleState, make_model
-from .models.state import ZERO4, Wheels
-from .vehicle import Vehicle
+from espsim.plant.driver import DriverInput
+from espsim.plant.hydraulics import RequestWatchdog, follow_pressures
+from espsim.plant.models import DEFAULT_MODEL, Inputs, VehicleModel, VehicleState, make_model
+from espsim.plant.models.state import ZERO4, Wheels
+from espsim.plant.vehicle import Vehicle
 
 DEFAULT_DT = 0.001
 """s: the plant's fixed integration step."""

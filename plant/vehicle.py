@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from dbc.errors import ParameterError
-from dbc.paramfile import (
+from espsim.dbc.errors import ParameterError
+from espsim.dbc.paramfile import (
     FILE_KEY,
     above_below,
     between,

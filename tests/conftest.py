@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from hypothesis import settings
 
-from dbc import Codec
+from espsim.dbc import Codec
 
 pytest_plugins = ["pytester"]
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from plant.vehicle import Vehicle
+    from espsim.plant.vehicle import Vehicle
 
 DEFAULT_SPEEDS_KPH = (65.0, 135.0)
 
@@ -50,7 +50,7 @@ def add_subparser(subparsers: Any) -> None:
 
 def analysis(vehicle: Vehicle, speeds_kph: list[float]) -> dict[str, Any]:
     """The JSON-ready analysis of ``vehicle`` at ``speeds_kph``."""
-    from plant.analysis import characteristic_speed, critical_speed, kph_to_mps, poles
+    from espsim.plant.analysis import characteristic_speed, critical_speed, kph_to_mps, poles
 
     entries = []
     for kph in speeds_kph:
@@ -79,12 +79,12 @@ def run(args: argparse.Namespace) -> int:
     for kph in speeds:
         if not kph > 0:
             raise SystemExit(f"espsim analyze: error: --speed-kph must be > 0, got {kph:g}")
-    from plant.vehicle import load_vehicle
+    from espsim.plant.vehicle import load_vehicle
 
     vehicle = load_vehicle(args.vehicle)
     result = analysis(vehicle, speeds)
     if args.plot is not None:
-        from hil.plots import plot_step_comparison
+        from espsim.hil.report.plots import plot_step_comparison
 
         path = plot_step_comparison(vehicle, speeds, args.plot, args.delta_rad, args.duration)
         result["plot"] = str(path)

@@ -33,7 +33,7 @@ def add_subparser(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hil import bench
+    from espsim.hil.bench import benchmarks as bench
 
     quick = args.quick
     steps: list[tuple[str, Callable[[], Any]]] = [
@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         ),
         ("loss_at_4500_fps", lambda: bench.loss_at_capacity(5.0 if quick else 60.0)),
     ]
-    from dbc.pure_python import build_info
+    from espsim.dbc.pure_python import build_info
 
     report: dict[str, Any] = {"quick": quick, "build": build_info()}
     for name, step in steps:

@@ -10,7 +10,7 @@ from typing import Any
 
 
 def add_subparser(subparsers: Any) -> None:
-    from hil.busserver import DEFAULT_HOST, DEFAULT_PORT
+    from espsim.hil.bus.server import DEFAULT_HOST, DEFAULT_PORT
 
     parser = subparsers.add_parser(
         "bus",
@@ -52,8 +52,8 @@ def add_subparser(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hil.busserver import BusServer
-    from hil.realtime import stop_on_signals
+    from espsim.hil.bus.server import BusServer
+    from espsim.hil.loop.realtime import stop_on_signals
 
     logging.basicConfig(level=logging.WARNING, format="espsim bus: %(message)s")
     if args.error_rate and not args.bitrate:

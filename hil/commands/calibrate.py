@@ -29,9 +29,9 @@ def add_subparser(subparsers: Any) -> None:
 
 def calibration_report(name: str, speed: float | None = None) -> dict[str, Any]:
     """JSON-ready gain schedule (or the gain at ``speed``) and filter settings."""
-    from ecu.calibration import load_calibration
-    from ecu.gains import GainSchedule, lqr_gain
-    from ecu.model import Bicycle
+    from espsim.ecu.calibration import load_calibration
+    from espsim.ecu.gains import GainSchedule, lqr_gain
+    from espsim.ecu.model import Bicycle
 
     cal = load_calibration(name)
     c = cal.controller

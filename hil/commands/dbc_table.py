@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from dbc.spec import MessageSpec, Network
+from espsim.dbc.spec import MessageSpec, Network
 
 
 def add_subparser(subparsers: Any) -> None:
@@ -29,7 +29,7 @@ def add_subparser(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dbc.network import DBC_PATH, load_network
+    from espsim.dbc.network import DBC_PATH, load_network
 
     path = args.dbc or DBC_PATH
     network = load_network(path)

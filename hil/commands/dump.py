@@ -69,8 +69,8 @@ def format_frame(msg: can.Message, codec: Any, rx: Any, raw: bool = False) -> st
 
 
 def run(args: argparse.Namespace) -> int:
-    from dbc import Codec
-    from hil.buses import open_bus
+    from espsim.dbc import Codec
+    from espsim.hil.bus.opening import open_bus
 
     codec = Codec()
     rx = codec.receiver()

@@ -46,11 +46,11 @@ def add_subparser(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     import logging
 
-    from dbc import Codec
-    from ecu.calibration import load_calibration
-    from ecu.node import EcuNode
-    from hil.buses import open_bus
-    from hil.realtime import announce, run_realtime, stop_on_signals, write_json
+    from espsim.dbc import Codec
+    from espsim.ecu.calibration import load_calibration
+    from espsim.ecu.node import EcuNode
+    from espsim.hil.bus.opening import open_bus
+    from espsim.hil.loop.realtime import announce, run_realtime, stop_on_signals, write_json
 
     logging.basicConfig(level=logging.WARNING, format="espsim ecu: %(message)s")
     stop = stop_on_signals()

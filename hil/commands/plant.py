@@ -59,15 +59,15 @@ def add_subparser(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dbc import Codec
-    from hil.buses import open_bus
-    from hil.clock import RealTimeClock
-    from hil.realtime import announce, run_realtime, stop_on_signals, write_json
-    from hil.scenario import load_scenario, on_road
-    from hil.trace import TruthTrace
-    from plant.node import PlantNode
-    from plant.simulation import PlantSimulation
-    from plant.vehicle import load_vehicle
+    from espsim.dbc import Codec
+    from espsim.hil.bus.opening import open_bus
+    from espsim.hil.loop.clock import RealTimeClock
+    from espsim.hil.loop.realtime import announce, run_realtime, stop_on_signals, write_json
+    from espsim.hil.report.trace import TruthTrace
+    from espsim.hil.scenarios.scenario import load_scenario, on_road
+    from espsim.plant.node import PlantNode
+    from espsim.plant.simulation import PlantSimulation
+    from espsim.plant.vehicle import load_vehicle
 
     stop = stop_on_signals()
     scenario, vehicle = on_road(load_scenario(args.scenario), load_vehicle(args.vehicle), args.mu)

@@ -76,11 +76,11 @@ def add_subparser(subparsers: Any) -> None:
 
 
 def build_config(args: argparse.Namespace) -> Any:
-    from dbc.errors import ParameterError
-    from ecu.calibration import available_calibrations, load_calibration
-    from hil.run import RunConfig
-    from hil.scenario import load_scenario, on_road
-    from plant.vehicle import load_vehicle
+    from espsim.dbc.errors import ParameterError
+    from espsim.ecu.calibration import available_calibrations, load_calibration
+    from espsim.hil.loop.run import RunConfig
+    from espsim.hil.scenarios.scenario import load_scenario, on_road
+    from espsim.plant.vehicle import load_vehicle
 
     scenario, vehicle = on_road(load_scenario(args.scenario), load_vehicle(args.vehicle), args.mu)
     calibration_name = args.calibration
@@ -113,14 +113,14 @@ def build_config(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hil.plots import plot_run
-    from hil.run import metrics, run_lockstep
+    from espsim.hil.loop.run import metrics, run_lockstep
+    from espsim.hil.report.plots import plot_run
 
     cfg = build_config(args)
     if args.lockstep:
         result = run_lockstep(cfg)
     else:
-        from hil.processes import run_processes
+        from espsim.hil.loop.processes import run_processes
 
         result = run_processes(cfg, bus_config(args))
     report = metrics(cfg, result)
@@ -148,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
 
 def bus_config(args: argparse.Namespace) -> dict[str, Any] | None:
     """python-can bus settings given on the command line, or None (start the bus server)."""
-    from dbc.errors import ParameterError
+    from espsim.dbc.errors import ParameterError
 
     for option, key in (("--timing", "timing"), ("--filter", "can_filters")):
         if getattr(args, key, None) is not None:

@@ -19,7 +19,12 @@ def add_subparser(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hil.scenario import MANEUVERS, SCENARIO_DIR, available_scenarios, load_scenario
+    from espsim.hil.scenarios.scenario import (
+        MANEUVERS,
+        SCENARIO_DIR,
+        available_scenarios,
+        load_scenario,
+    )
 
     rows: list[dict[str, Any]] = []
     for name in available_scenarios():

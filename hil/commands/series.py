@@ -9,7 +9,7 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from hil.scenario import Scenario
+    from espsim.hil.scenarios.scenario import Scenario
 
 
 def add_subparser(subparsers: Any) -> None:
@@ -64,10 +64,10 @@ def series_scenario(base: Scenario, k: float, direction: str, top_deg: float) ->
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from ecu.calibration import load_calibration
-    from hil.run import RunConfig, metrics, run_lockstep
-    from hil.scenario import load_scenario, reference_amplitude
-    from plant.vehicle import load_vehicle
+    from espsim.ecu.calibration import load_calibration
+    from espsim.hil.loop.run import RunConfig, metrics, run_lockstep
+    from espsim.hil.scenarios.scenario import load_scenario, reference_amplitude
+    from espsim.plant.vehicle import load_vehicle
 
     vehicle = load_vehicle(args.vehicle)
     if args.mu is not None:

@@ -8,12 +8,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Protocol
 
-from dbc.errors import ParameterError
-
-from ..vehicle import Vehicle
-from .bicycle import BilinearBicycle, LinearBicycle, bicycle_matrices
-from .four_wheel import FourWheel, WheelForces
-from .state import WHEEL_NAMES, Inputs, VehicleState, Wheels
+from espsim.dbc.errors import ParameterError
+from espsim.plant.models.bicycle import BilinearBicycle, LinearBicycle, bicycle_matrices
+from espsim.plant.models.four_wheel import FourWheel, WheelForces
+from espsim.plant.models.state import WHEEL_NAMES, Inputs, VehicleState, Wheels
+from espsim.plant.vehicle import Vehicle
 
 
 class VehicleModel(Protocol):

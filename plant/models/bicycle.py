@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import math
 
-from ..vehicle import Vehicle
-from .state import Inputs, VehicleState
-from .tires import bilinear_lateral
+from espsim.plant.models.state import Inputs, VehicleState
+from espsim.plant.models.tires import bilinear_lateral
+from espsim.plant.vehicle import Vehicle
 
 Matrix2 = tuple[tuple[float, float], tuple[float, float]]
 

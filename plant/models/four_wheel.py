@@ -20,9 +20,9 @@ import math
 from math import atan2, cos, hypot, sin
 from typing import NamedTuple
 
-from ..vehicle import GRAVITY, Vehicle
-from .state import Inputs, VehicleState, Wheels
-from .tires import bilinear_lateral, pacejka_lateral
+from espsim.plant.models.state import Inputs, VehicleState, Wheels
+from espsim.plant.models.tires import bilinear_lateral, pacejka_lateral
+from espsim.plant.vehicle import GRAVITY, Vehicle
 
 V_EPS = 0.5
 """m/s: the smallest speed slips are divided by."""

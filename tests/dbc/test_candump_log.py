@@ -10,7 +10,7 @@ from pathlib import Path
 import can
 from codec_strategies import corner_values
 
-from dbc import DBC_PATH, Codec
+from espsim.dbc import DBC_PATH, Codec
 
 
 def _cantools_command() -> list[str]:

@@ -9,9 +9,9 @@ from pathlib import Path
 import cantools
 import pytest
 
-import dbc
-from dbc import DBC_PATH, Codec, NetworkDefinitionError
-from dbc.spec import MessageSpec
+from espsim import dbc
+from espsim.dbc import DBC_PATH, Codec, NetworkDefinitionError
+from espsim.dbc.spec import MessageSpec
 
 NODES = {"ESP", "SAS", "IMU", "WSS", "HCU", "DIAG"}
 

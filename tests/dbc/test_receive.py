@@ -8,8 +8,8 @@ from codec_strategies import corner_values, physical_values
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dbc import Codec, MessageStatus, Transmitter
-from dbc.raw import frame, with_bit_flipped, with_crc_corrupted, with_dlc
+from espsim.dbc import Codec, MessageStatus, Transmitter
+from espsim.dbc.raw import frame, with_bit_flipped, with_crc_corrupted, with_dlc
 
 MESSAGE_NAMES = [spec.name for spec in Codec().network.messages]
 SAS = "SAS_SteeringAngle"

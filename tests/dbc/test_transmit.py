@@ -10,7 +10,7 @@ from codec_strategies import corner_values, physical_values
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dbc import (
+from espsim.dbc import (
     Codec,
     EspsimError,
     MessageStatus,
@@ -18,7 +18,7 @@ from dbc import (
     SignalRangeError,
     UnknownMessageError,
 )
-from dbc.spec import MessageSpec
+from espsim.dbc.spec import MessageSpec
 
 MESSAGE_NAMES = [spec.name for spec in Codec().network.messages]
 

@@ -7,9 +7,9 @@ import math
 
 from closed_loop import closed_loop
 
-from ecu.esp import EspState
-from plant.driver import DriverInput, SineSteer, SineWithDwell, StepSteer
-from plant.vehicle import load_vehicle
+from espsim.ecu.esp import EspState
+from espsim.plant.driver import DriverInput, SineSteer, SineWithDwell, StepSteer
+from espsim.plant.vehicle import load_vehicle
 
 SWD = DriverInput("sine with dwell 180 deg", 22.0, 6.0, SineWithDwell(180.0, start_s=1.0))
 

@@ -9,14 +9,14 @@ from closed_loop import closed_loop
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dbc import Codec, MessageStatus
-from dbc.raw import frame
-from ecu.calibration import load_calibration
-from ecu.esp import EspFunction, EspInputs, EspOutputs, EspState
-from ecu.node import EcuNode
-from hil.lockstep import virtual_buses
-from plant.driver import DriverInput, SineWithDwell
-from plant.vehicle import load_vehicle
+from espsim.dbc import Codec, MessageStatus
+from espsim.dbc.raw import frame
+from espsim.ecu.calibration import load_calibration
+from espsim.ecu.esp import EspFunction, EspInputs, EspOutputs, EspState
+from espsim.ecu.node import EcuNode
+from espsim.hil.loop.lockstep import virtual_buses
+from espsim.plant.driver import DriverInput, SineWithDwell
+from espsim.plant.vehicle import load_vehicle
 
 CODEC = Codec()
 CAL = load_calibration("article")

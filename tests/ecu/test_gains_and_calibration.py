@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dbc.errors import ParameterError
-from ecu.calibration import CALIBRATION_DIR, available_calibrations, load_calibration
-from ecu.gains import GainSchedule, lqr_gain
-from ecu.model import Bicycle, discretise
-from hil.cli import main
+from espsim.dbc.errors import ParameterError
+from espsim.ecu.calibration import CALIBRATION_DIR, available_calibrations, load_calibration
+from espsim.ecu.gains import GainSchedule, lqr_gain
+from espsim.ecu.model import Bicycle, discretise
+from espsim.hil.cli import main
 
 
 def test_seed_001_gain() -> None:

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from ecu.calibration import load_calibration
-from ecu.estimator import LinearKalman, make_estimator
-from ecu.kalman import Kalman2
+from espsim.ecu.calibration import load_calibration
+from espsim.ecu.estimator import LinearKalman, make_estimator
+from espsim.ecu.kalman import Kalman2
 
 
 def _random_mat(rng: random.Random, spd: bool = False) -> tuple[tuple[float, float], ...]:

@@ -6,12 +6,18 @@ import math
 
 import pytest
 
-from ecu.allocation import allocate, brake_yaw_moment, rate_limit, yaw_levers
-from ecu.calibration import load_calibration
-from ecu.diagnostics import CONFIRMED, DTCS, TEST_FAILED, DtcMemory
-from ecu.model import Bicycle
-from ecu.reference import ReferenceModel, desired_yaw_rate, side_slip_limit, target, yaw_rate_limit
-from ecu.speed import SpeedEstimator
+from espsim.ecu.allocation import allocate, brake_yaw_moment, rate_limit, yaw_levers
+from espsim.ecu.calibration import load_calibration
+from espsim.ecu.diagnostics import CONFIRMED, DTCS, TEST_FAILED, DtcMemory
+from espsim.ecu.model import Bicycle
+from espsim.ecu.reference import (
+    ReferenceModel,
+    desired_yaw_rate,
+    side_slip_limit,
+    target,
+    yaw_rate_limit,
+)
+from espsim.ecu.speed import SpeedEstimator
 
 CAL = load_calibration("article")
 V = CAL.vehicle

@@ -14,10 +14,10 @@ from typing import Any
 
 import pytest
 
-from ecu.esp import EspState
-from hil.pytest_plugin import Faults
-from hil.sil import Sil, SilConfig
-from plant.driver import DriverInput, StepSteer
+from espsim.ecu.esp import EspState
+from espsim.hil.testing.pytest_plugin import Faults
+from espsim.hil.testing.sil import Sil, SilConfig
+from espsim.plant.driver import DriverInput, StepSteer
 
 T_FAIL = 2.3
 INPUTS = {

@@ -10,8 +10,8 @@ from typing import Any
 
 import pytest
 
-from hil.bench import stats
-from hil.commands.bench import TARGETS, print_table, summary
+from espsim.hil.bench.benchmarks import stats
+from espsim.hil.commands.bench import TARGETS, print_table, summary
 
 REPORT = Path(__file__).parent / "data" / "bench_report.json"
 

@@ -12,9 +12,9 @@ from collections.abc import Iterator
 import can
 import pytest
 
-from hil.busserver import BusServer
-from hil.canbits import frame_bits
-from hil.lockstep import virtual_buses
+from espsim.hil.bus.canbits import frame_bits
+from espsim.hil.bus.server import BusServer
+from espsim.hil.loop.lockstep import virtual_buses
 
 
 @pytest.fixture
@@ -285,7 +285,7 @@ def test_arbitration_order_of_standard_and_extended_frames() -> None:
     import heapq
     import random
 
-    from hil.busserver import _BusModel
+    from espsim.hil.bus.server import _BusModel
 
     model = _BusModel(500_000, 0.0, random.Random(0))
     arrivals = [(0x12345678, True), (0x123FFFFF, True), (0x48D, False), (0x12340000, True)]
@@ -300,7 +300,7 @@ def test_espsim_opens_socketcand_buses_with_nagle_off(server: BusServer) -> None
     the server's ACK. On for espsim's buses unless the user says otherwise."""
     import argparse
 
-    from hil.buses import low_latency, open_bus
+    from espsim.hil.bus.opening import low_latency, open_bus
 
     assert low_latency({"interface": "socketcand", "host": "h"})["tcp_tune"] is True
     assert low_latency({"interface": "socketcand", "tcp_tune": False})["tcp_tune"] is False
@@ -321,9 +321,10 @@ def test_espsim_opens_socketcand_buses_with_nagle_off(server: BusServer) -> None
 
 @pytest.mark.skipif(not hasattr(socket, "TCP_CORK"), reason="TCP_CORK is Linux's")
 def test_frames_sent_in_one_write_arrive_together(server: BusServer) -> None:
-    """hil.buses.OneWrite holds the first frame back until the block ends (the real-time loops
-    use it for each poll): the server then wakes once and both frames carry one time."""
-    from hil.buses import OneWrite
+    """OneWrite (espsim.hil.bus.opening) holds the first frame back until the block ends (the
+    real-time loops use it for each poll): the server then wakes once and both frames carry
+    one time."""
+    from espsim.hil.bus.opening import OneWrite
 
     a, b = _client(server), _client(server)
     try:

@@ -6,7 +6,7 @@ from crccheck.crc import Crc15Can
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hil.canbits import UNSTUFFED_TAIL_BITS, frame_bits, stuff_bits
+from espsim.hil.bus.canbits import UNSTUFFED_TAIL_BITS, frame_bits, stuff_bits
 
 
 def _reference_bits(ident: int, data: bytes, extended: bool) -> int:

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from dbc import Codec
-from hil.cli import main
+from espsim.dbc import Codec
+from espsim.hil.cli import main
 
 
 def test_table_lists_every_message(codec: Codec, capsys: pytest.CaptureFixture[str]) -> None:

@@ -9,8 +9,8 @@ from pathlib import Path
 import can
 import pytest
 
-from dbc import Codec
-from hil.cli import main
+from espsim.dbc import Codec
+from espsim.hil.cli import main
 
 
 def _has_vcan0() -> bool:
@@ -182,9 +182,9 @@ def test_a_log_format_without_its_library_is_a_clear_error(
 def test_bus_options_reach_the_child_processes_or_are_refused() -> None:
     import argparse
 
-    from dbc.errors import ParameterError
-    from hil.commands.run import bus_config
-    from hil.processes import bus_arguments
+    from espsim.dbc.errors import ParameterError
+    from espsim.hil.commands.run import bus_config
+    from espsim.hil.loop.processes import bus_arguments
 
     args = argparse.Namespace(
         interface="socketcan", channel="can0", fd=True, data_bitrate=2_000_000

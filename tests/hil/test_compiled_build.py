@@ -10,18 +10,18 @@ from pathlib import Path
 
 import pytest
 
-from dbc.pure_python import ENVIRONMENT_VARIABLE, build_info, installed_compiled_modules
+from espsim.dbc.pure_python import ENVIRONMENT_VARIABLE, build_info, installed_compiled_modules
 
 # A full sine-with-dwell in lockstep: its bus log and a digest of the plant's true states.
 RUN = r"""
 import hashlib, json, sys
 from pathlib import Path
-from dbc.pure_python import compiled_modules
-from ecu.calibration import load_calibration
-from hil.run import RunConfig, run_lockstep
-from hil.trace import TRUTH_FIELDS
-from hil.scenario import load_scenario
-from plant.vehicle import load_vehicle
+from espsim.dbc.pure_python import compiled_modules
+from espsim.ecu.calibration import load_calibration
+from espsim.hil.loop.run import RunConfig, run_lockstep
+from espsim.hil.report.trace import TRUTH_FIELDS
+from espsim.hil.scenarios.scenario import load_scenario
+from espsim.plant.vehicle import load_vehicle
 
 cfg = RunConfig(load_scenario("sine-with-dwell"), load_vehicle("sedan"),
                 load_calibration("sedan"), bus="inproc", log_path=Path(sys.argv[1]))
@@ -59,8 +59,8 @@ def test_compiled_and_pure_python_runs_give_identical_frames_and_states(tmp_path
     pure, pure_log = _run(tmp_path, pure=True)
     assert pure["compiled"] == []  # ESPSIM_PURE_PYTHON loaded every module from source
     if installed_compiled_modules():
-        assert "plant.models.four_wheel" in default["compiled"]  # type: ignore[operator]
-        assert "dbc.receive" in default["compiled"]  # type: ignore[operator]
+        assert "espsim.plant.models.four_wheel" in default["compiled"]  # type: ignore[operator]
+        assert "espsim.dbc.receive" in default["compiled"]  # type: ignore[operator]
     assert len(default_log) > 2500  # every frame of the run, 5 s at 550 frames/s
     assert default_log == pure_log  # every frame, bit for bit and at the same time
     assert default["truth"] == pure["truth"]
@@ -73,7 +73,8 @@ def test_compiled_and_pure_python_runs_give_identical_frames_and_states(tmp_path
 def test_a_plain_install_is_compiled() -> None:
     """.ci/run installs like a user: the per-frame and per-step modules must be compiled."""
     installed = installed_compiled_modules()
-    for module in ("dbc.receive", "dbc.transmit", "ecu.esp", "ecu.node", "plant.simulation"):
+    for name in ("dbc.receive", "dbc.transmit", "ecu.esp", "ecu.node", "plant.simulation"):
+        module = f"espsim.{name}"
         assert module in installed
     info = build_info()
     assert info["compiled"] is (os.environ.get(ENVIRONMENT_VARIABLE, "") in ("", "0"))

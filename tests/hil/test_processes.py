@@ -18,9 +18,9 @@ from typing import Any
 import can
 import pytest
 
-from dbc import DBC_PATH, Codec
-from hil.processes import ESPSIM_COMMAND
-from hil.procfs import child_processes, command_line, process_state
+from espsim.dbc import DBC_PATH, Codec
+from espsim.hil.loop.processes import ESPSIM_COMMAND
+from espsim.hil.loop.procfs import child_processes, command_line, process_state
 
 ESPSIM = ESPSIM_COMMAND
 
@@ -110,7 +110,9 @@ def test_a_killed_ecu_stops_the_run_cleanly(tmp_path: Path) -> None:
             ecu = next((k for k in kids if " ecu " in command_line(k)), None)
             time.sleep(0.05)
         assert ecu is not None, "the ECU process never started"
-        assert "tcp_tune=True" in command_line(ecu)  # Nagle off (hil.buses.low_latency)
+        assert "tcp_tune=True" in command_line(
+            ecu
+        )  # Nagle off (espsim.hil.bus.opening.low_latency)
         time.sleep(1.5)
         kids = _children(proc.pid)
         assert len(kids) == 3  # bus server, plant, ECU
@@ -220,9 +222,9 @@ def test_lockstep_and_real_time_agree(tmp_path: Path) -> None:
 
 def test_run_with_parameter_files_by_path(tmp_path: Path) -> None:
     """Vehicle, calibration and scenario given as files reach the child processes."""
-    from ecu.calibration import CALIBRATION_DIR
-    from hil.scenario import SCENARIO_DIR
-    from plant.vehicle import VEHICLE_DIR
+    from espsim.ecu.calibration import CALIBRATION_DIR
+    from espsim.hil.scenarios.scenario import SCENARIO_DIR
+    from espsim.plant.vehicle import VEHICLE_DIR
 
     for src, name in (
         (VEHICLE_DIR / "article.toml", "car.toml"),
@@ -255,8 +257,8 @@ def test_real_time_loop_hands_frames_to_the_node_as_they_arrive() -> None:
     (none lost, none taken twice) and the nodes are polled right after each one."""
     import threading
 
-    from hil.lockstep import virtual_buses
-    from hil.realtime import run_realtime
+    from espsim.hil.loop.lockstep import virtual_buses
+    from espsim.hil.loop.realtime import run_realtime
 
     class Node:
         def __init__(self) -> None:
@@ -292,8 +294,8 @@ def test_real_time_loop_hands_frames_to_the_node_as_they_arrive() -> None:
 
 
 def test_deadlines_and_spinning_sleep() -> None:
-    from hil.clock import RealTimeClock
-    from hil.realtime import deadline_sources, next_deadline
+    from espsim.hil.loop.clock import RealTimeClock
+    from espsim.hil.loop.realtime import deadline_sources, next_deadline
 
     class At:
         def __init__(self, t: float | None) -> None:
@@ -329,7 +331,7 @@ def test_procfs_sees_a_child_its_state_and_command_line() -> None:
 
 
 def test_a_stopped_childs_death_is_explained_with_its_stderr(tmp_path: Path) -> None:
-    from hil.processes import Child
+    from espsim.hil.loop.processes import Child
 
     child = Child("ecu", ["no-such-command"], tmp_path)
     child.proc.wait(30)

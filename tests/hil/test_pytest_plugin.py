@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dbc import MessageStatus
-from hil.pytest_plugin import Faults, Frames
-from hil.sil import ExpectationError, Sil
+from espsim.dbc import MessageStatus
+from espsim.hil.testing.pytest_plugin import Faults, Frames
+from espsim.hil.testing.sil import ExpectationError, Sil
 
 ARTICLE_SWD = {"scenario": "sine-with-dwell", "vehicle": "article", "calibration": "article"}
 

@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dbc.errors import ParameterError
-from ecu.calibration import load_calibration
-from hil.evaluation import fmvss126, reference_amplitude, step_response
-from hil.run import RunConfig, metrics, run_lockstep
-from hil.scenario import SCENARIO_DIR, available_scenarios, load_scenario
-from plant.driver import SineWithDwell
-from plant.vehicle import load_vehicle
+from espsim.dbc.errors import ParameterError
+from espsim.ecu.calibration import load_calibration
+from espsim.hil.loop.run import RunConfig, metrics, run_lockstep
+from espsim.hil.scenarios.evaluation import fmvss126, reference_amplitude, step_response
+from espsim.hil.scenarios.scenario import SCENARIO_DIR, available_scenarios, load_scenario
+from espsim.plant.driver import SineWithDwell
+from espsim.plant.vehicle import load_vehicle
 
 SEDAN = load_vehicle("sedan")
 SEDAN_CAL = load_calibration("sedan")
@@ -129,7 +129,7 @@ def test_a_user_scenario_file_with_a_road_friction(tmp_path: Path) -> None:
 
 
 def test_series_amplitudes_follow_fmvss126() -> None:
-    from hil.commands.series import amplitudes
+    from espsim.hil.commands.series import amplitudes
 
     small = amplitudes(20.0)  # 6.5 A = 130° < 270°: on to 270°
     assert small[0] == (1.5, 30.0)
@@ -158,7 +158,7 @@ def test_other_cut_short_scenarios_say_why() -> None:
 
 
 def test_series_runs_know_a_so_the_displacement_is_required_from_5_a() -> None:
-    from hil.commands.series import series_scenario
+    from espsim.hil.commands.series import series_scenario
 
     base = load_scenario("sine-with-dwell")
     a_ref = base.amplitude_deg(SEDAN)[1]
@@ -175,7 +175,7 @@ def test_series_runs_know_a_so_the_displacement_is_required_from_5_a() -> None:
 
 
 def test_the_users_friction_beats_the_scenarios(tmp_path: Path) -> None:
-    from hil.scenario import on_road
+    from espsim.hil.scenarios.scenario import on_road
 
     icy = load_scenario(_icy_step_steer(tmp_path))
     scenario, vehicle = on_road(icy, SEDAN, 0.6)  # --mu 0.6

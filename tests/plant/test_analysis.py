@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from hil.cli import main
-from plant.analysis import characteristic_speed, critical_speed, kph_to_mps, poles
-from plant.vehicle import VEHICLE_DIR, load_vehicle
+from espsim.hil.cli import main
+from espsim.plant.analysis import characteristic_speed, critical_speed, kph_to_mps, poles
+from espsim.plant.vehicle import VEHICLE_DIR, load_vehicle
 
 
 def _sig4(x: float) -> float:

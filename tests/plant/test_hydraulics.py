@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from plant.hydraulics import RequestWatchdog, follow_pressure, follow_pressures
-from plant.vehicle import Hydraulics
+from espsim.plant.hydraulics import RequestWatchdog, follow_pressure, follow_pressures
+from espsim.plant.vehicle import Hydraulics
 
 PARAMS = Hydraulics(
     lag_s=0.02,
@@ -79,7 +79,7 @@ def test_four_wheels_at_once_equal_each_wheel_alone() -> None:
     exactly what follow_pressure gives wheel by wheel."""
     import random
 
-    from plant.vehicle import load_vehicle
+    from espsim.plant.vehicle import load_vehicle
 
     params = load_vehicle("sedan").hydraulics
     rng = random.Random(3)

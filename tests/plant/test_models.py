@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from plant.analysis import state_matrix
-from plant.driver import DriverInput, SineWithDwell
-from plant.models import MODELS, FourWheel, Inputs, VehicleState, make_model
-from plant.models.tires import friction_circle, pacejka_lateral
-from plant.simulation import PlantSimulation
-from plant.vehicle import Vehicle, load_vehicle
+from espsim.plant.analysis import state_matrix
+from espsim.plant.driver import DriverInput, SineWithDwell
+from espsim.plant.models import MODELS, FourWheel, Inputs, VehicleState, make_model
+from espsim.plant.models.tires import friction_circle, pacejka_lateral
+from espsim.plant.simulation import PlantSimulation
+from espsim.plant.vehicle import Vehicle, load_vehicle
 
 DT = 0.001
 
@@ -181,7 +181,7 @@ def test_the_same_car_on_a_dry_road_does_not_spin() -> None:
 
 def test_friction_can_change_with_time() -> None:
     vehicle = load_vehicle("assignment")
-    from plant.driver import MuChange
+    from espsim.plant.driver import MuChange
 
     driver = DriverInput("ice", 20.0, 3.0, lambda t: 60.0, mu=MuChange(1.0, 0.1, at_s=1.5))
     sim = PlantSimulation(vehicle, driver)
@@ -221,7 +221,8 @@ def test_the_models_load_without_the_can_stack(tmp_path: Path) -> None:
     """Pure models: importing them must not drag in cantools or python-can (dbc loads its
     names on first use)."""
     code = (
-        "import sys, plant.models.four_wheel, plant.models.bicycle, ecu.kalman; "
+        "import sys, espsim.plant.models.four_wheel, espsim.plant.models.bicycle, "
+        "espsim.ecu.kalman; "
         "print(sorted(m for m in ('cantools', 'can') if m in sys.modules))"
     )
     out = subprocess.run(

@@ -11,13 +11,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dbc import Codec, MessageStatus
-from dbc.raw import frame, with_crc_corrupted
-from hil.lockstep import LockstepRunner, virtual_buses
-from plant.driver import Constant, DriverInput
-from plant.node import PlantNode
-from plant.simulation import PlantSimulation
-from plant.vehicle import load_vehicle
+from espsim.dbc import Codec, MessageStatus
+from espsim.dbc.raw import frame, with_crc_corrupted
+from espsim.hil.loop.lockstep import LockstepRunner, virtual_buses
+from espsim.plant.driver import Constant, DriverInput
+from espsim.plant.node import PlantNode
+from espsim.plant.simulation import PlantSimulation
+from espsim.plant.vehicle import load_vehicle
 
 
 class Listener:

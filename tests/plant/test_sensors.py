@@ -6,8 +6,8 @@ import statistics
 
 import pytest
 
-from plant.sensors import Sensor
-from plant.vehicle import SensorError
+from espsim.plant.sensors import Sensor
+from espsim.plant.vehicle import SensorError
 
 
 def test_quantises_to_the_resolution_and_saturates() -> None:

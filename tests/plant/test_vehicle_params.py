@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from dbc.errors import EspsimError, ParameterError
-from plant.vehicle import VEHICLE_DIR, available_vehicles, load_vehicle
+from espsim.dbc.errors import EspsimError, ParameterError
+from espsim.plant.vehicle import VEHICLE_DIR, available_vehicles, load_vehicle
 
 
 def test_packaged_vehicles() -> None:

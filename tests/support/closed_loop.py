@@ -1,4 +1,5 @@
-"""The project's closed loop (:class:`hil.sil.Sil`) with the traces the ECU tests look at."""
+"""The project's closed loop (:class:`~espsim.hil.testing.sil.Sil`) with the traces the ECU tests
+look at."""
 
 from __future__ import annotations
 
@@ -6,13 +7,13 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
-from ecu.calibration import Calibration
-from ecu.esp import EspOutputs
-from hil.gateway import Rule
-from hil.sil import Sil, SilConfig
-from plant.driver import DriverInput
-from plant.models import Inputs, VehicleState
-from plant.vehicle import Vehicle
+from espsim.ecu.calibration import Calibration
+from espsim.ecu.esp import EspOutputs
+from espsim.hil.bus.gateway import Rule
+from espsim.hil.testing.sil import Sil, SilConfig
+from espsim.plant.driver import DriverInput
+from espsim.plant.models import Inputs, VehicleState
+from espsim.plant.vehicle import Vehicle
 
 
 @dataclass

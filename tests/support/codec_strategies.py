@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from hypothesis import strategies as st
 
-from dbc.spec import MessageSpec, SignalSpec
+from espsim.dbc.spec import MessageSpec, SignalSpec
 
 
 def raw_in_range(sig: SignalSpec) -> st.SearchStrategy[int]:

@@ -14,11 +14,11 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ecu.calibration import load_calibration
-from hil.run import RunConfig, metrics, run_lockstep
-from hil.scenario import load_scenario
-from hil.trace import TRUTH_FIELDS
-from plant.vehicle import load_vehicle
+from espsim.ecu.calibration import load_calibration
+from espsim.hil.loop.run import RunConfig, metrics, run_lockstep
+from espsim.hil.report.trace import TRUTH_FIELDS
+from espsim.hil.scenarios.scenario import load_scenario
+from espsim.plant.vehicle import load_vehicle
 
 # (scenario, vehicle, calibration, esp, bus, seed)
 RUNS = [

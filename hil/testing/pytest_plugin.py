@@ -8,9 +8,9 @@ Registered through the ``pytest11`` entry point, so any project with espsim inst
         sil.expect_dtc("U0126", within=1.1)
         sil.expect_state("Degraded", within=0.1)
 
-``@pytest.mark.sil(...)`` takes the fields of :class:`hil.sil.SilConfig`. Every ``sil`` gets
-its own bus channels and is torn down afterwards; the fixture fails the test when threads,
-child processes or virtual bus channels are left behind.
+``@pytest.mark.sil(...)`` takes the fields of :class:`espsim.hil.testing.sil.SilConfig`. Every
+``sil`` gets its own bus channels and is torn down afterwards; the fixture fails the test when
+threads, child processes or virtual bus channels are left behind.
 """
 
 from __future__ import annotations
@@ -23,15 +23,14 @@ from typing import TYPE_CHECKING, Any
 
 import pytest
 
-from dbc.e2e import COUNTER_MODULO
-
-from .procfs import child_processes
+from espsim.dbc.e2e import COUNTER_MODULO
+from espsim.hil.loop.procfs import child_processes
 
 if TYPE_CHECKING:  # the plugin loads with every pytest run: the SIL only when a test asks
     import can
 
-    from .faults import Fault
-    from .sil import Sil
+    from espsim.hil.testing.faults import Fault
+    from espsim.hil.testing.sil import Sil
 
 __all__ = ["Faults", "Frames"]
 
@@ -48,7 +47,7 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
         "markers",
-        "sil(**config): configure the sil fixture (hil.sil.SilConfig fields; "
+        "sil(**config): configure the sil fixture (espsim.hil.testing.sil.SilConfig fields; "
         "mode='processes' for real plant and ECU processes)",
     )
 
@@ -67,7 +66,7 @@ def _virtual_channels() -> set[str]:
 @pytest.fixture
 def sil(request: pytest.FixtureRequest) -> Iterator[Sil]:
     """A plant + ECU pair in lockstep, started on first use; leaks fail the test."""
-    from .sil import Sil, SilConfig
+    from espsim.hil.testing.sil import Sil, SilConfig
 
     marker = request.node.get_closest_marker("sil")
     config = SilConfig(**(marker.kwargs if marker else {}))
@@ -78,7 +77,7 @@ def sil(request: pytest.FixtureRequest) -> Iterator[Sil]:
     threads_before = set(threading.enumerate())
     children_before = _children() if os.path.isdir("/proc") else set()
     if config.mode == "processes":
-        from .sil_processes import ProcessSil
+        from espsim.hil.testing.sil_processes import ProcessSil
 
         rig: Sil = ProcessSil(config)
     else:
@@ -160,14 +159,14 @@ class Frames:
 
     def raw(self, arbitration_id: int, data: bytes) -> can.Message:
         """Any identifier, any bytes."""
-        from dbc.raw import frame
+        from espsim.dbc.raw import frame
 
         return self._send(frame(arbitration_id, data))
 
     def wrong_crc(
         self, message: str, values: Mapping[str, Any] | None = None, **signals: Any
     ) -> can.Message:
-        from dbc.raw import with_crc_corrupted
+        from espsim.dbc.raw import with_crc_corrupted
 
         msg = self.tx.encode(message, self._values(message, values, signals))
         return self._send(with_crc_corrupted(msg))
@@ -190,7 +189,7 @@ class Frames:
     def wrong_dlc(
         self, message: str, dlc: int, values: Mapping[str, Any] | None = None, **signals: Any
     ) -> can.Message:
-        from dbc.raw import with_dlc
+        from espsim.dbc.raw import with_dlc
 
         msg = self.tx.encode(message, self._values(message, values, signals))
         return self._send(with_dlc(msg, dlc))
@@ -235,7 +234,7 @@ class Faults:
         signal: str | None = None,
         **params: Any,
     ) -> Fault:
-        from .faults import Fault
+        from espsim.hil.testing.faults import Fault
 
         return self.sil.injector.add(
             Fault(kind, message, start, duration, count, signal, dict(params))

@@ -1,6 +1,6 @@
 """Time-scheduled fault injection on the way between the plant and the ECU.
 
-A :class:`FaultInjector` is a :class:`~hil.gateway.Gateway` rule. Each fault acts on one
+A :class:`FaultInjector` is a :class:`~espsim.hil.bus.gateway.Gateway` rule. Each fault acts on one
 message (or one signal of it, or one sending node) from ``start_s`` for ``duration_s`` seconds
 or ``count`` frames, and is undone afterwards. The vocabulary follows CANoe's interaction layer
 where it fits: ``value`` (stuck at), ``freeze`` (stuck at the last value), ``offset``, ``gain``,
@@ -17,11 +17,10 @@ from typing import Any, cast
 
 import can
 
-from dbc import Codec
-from dbc.e2e import COUNTER_BYTE, COUNTER_MASK
-from dbc.raw import frame, with_bit_flipped, with_crc_corrupted
-
-from .gateway import apply_rules
+from espsim.dbc import Codec
+from espsim.dbc.e2e import COUNTER_BYTE, COUNTER_MASK
+from espsim.dbc.raw import frame, with_bit_flipped, with_crc_corrupted
+from espsim.hil.bus.gateway import apply_rules
 
 
 @dataclass

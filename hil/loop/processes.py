@@ -26,12 +26,11 @@ from typing import IO, Any
 
 import can
 
-from dbc import Codec
-from dbc.errors import EspsimError
-
-from .buses import low_latency
-from .run import Recorder, RunConfig, RunResult, open_log
-from .trace import Trace, TruthTrace
+from espsim.dbc import Codec
+from espsim.dbc.errors import EspsimError
+from espsim.hil.bus.opening import low_latency
+from espsim.hil.loop.run import Recorder, RunConfig, RunResult, open_log
+from espsim.hil.report.trace import Trace, TruthTrace
 
 STARTUP_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 5.0
@@ -41,7 +40,12 @@ class ChildDiedError(EspsimError, RuntimeError):
     """A process of the run stopped before its time."""
 
 
-ESPSIM_COMMAND = [sys.executable, *(["-P"] if sys.version_info >= (3, 11) else []), "-m", "hil.cli"]
+ESPSIM_COMMAND = [
+    sys.executable,
+    *(["-P"] if sys.version_info >= (3, 11) else []),
+    "-m",
+    "espsim.hil.cli",
+]
 """How to start ``espsim`` in a child process. ``-P``: not from the working directory, so a
 run started inside a checkout uses the installed (compiled) espsim, not the checkout's
 sources (Python 3.10 has no ``-P``)."""

@@ -1,8 +1,9 @@
 """Benchmark (not a test): ECU 10 ms cycle compute time in the closed loop, per estimator.
 
-Run ``python -m hil.bench_ecu [--repeat K]``. Each repeat is a lockstep run of the article car
-(μ 0.35) through a 180° sine with dwell from 22 m/s with the ESP on; the compute time of every
-cycle (inputs, estimator, controller, allocation, encoding and sending) is pooled over repeats.
+Run ``python -m espsim.hil.bench.ecu_compute [--repeat K]``. Each repeat is a lockstep run of the
+article car (μ 0.35) through a 180° sine with dwell from 22 m/s with the ESP on; the compute time of
+every cycle (inputs, estimator, controller, allocation, encoding and sending) is pooled over
+repeats.
 """
 
 from __future__ import annotations
@@ -13,15 +14,14 @@ import statistics
 import time
 from typing import Any
 
-from dbc import Codec
-from ecu.calibration import Calibration, EstimatorKind, load_calibration
-from ecu.node import EcuNode
-from plant.driver import DriverInput, SineWithDwell
-from plant.node import PlantNode
-from plant.simulation import PlantSimulation
-from plant.vehicle import load_vehicle
-
-from .lockstep import LockstepRunner, virtual_buses
+from espsim.dbc import Codec
+from espsim.ecu.calibration import Calibration, EstimatorKind, load_calibration
+from espsim.ecu.node import EcuNode
+from espsim.hil.loop.lockstep import LockstepRunner, virtual_buses
+from espsim.plant.driver import DriverInput, SineWithDwell
+from espsim.plant.node import PlantNode
+from espsim.plant.simulation import PlantSimulation
+from espsim.plant.vehicle import load_vehicle
 
 
 def calibration_for(kind: EstimatorKind) -> Calibration:
@@ -66,9 +66,11 @@ def run_once(kind: EstimatorKind, seconds: float = 6.0) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .bench import stats
+    from espsim.hil.bench.benchmarks import stats
 
-    parser = argparse.ArgumentParser(prog="python -m hil.bench_ecu", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m espsim.hil.bench.ecu_compute", description=__doc__
+    )
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args(argv)
     print(f"ECU cycle compute time, article car, 180° sine with dwell, {args.repeat} runs of 6 s")

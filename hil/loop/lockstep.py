@@ -16,7 +16,7 @@ from typing import Protocol
 
 import can
 
-from .clock import SteppedClock
+from espsim.hil.loop.clock import SteppedClock
 
 _channels = itertools.count()
 
@@ -37,7 +37,8 @@ def virtual_buses(
     count: int, channel: str | None = None, kind: str = "virtual"
 ) -> Iterator[list[can.BusABC]]:
     """``count`` buses on one channel, shut down afterwards: python-can ``virtual`` (frames
-    deep-copied, timestamps preserved) or espsim's ``inproc`` (:mod:`hil.inproc`, no copies)."""
+    deep-copied, timestamps preserved) or espsim's ``inproc`` (:mod:`~espsim.hil.bus.inproc`,
+    no copies)."""
     name = channel or unique_channel()
     buses: list[can.BusABC] = []
     try:
@@ -52,7 +53,7 @@ def virtual_buses(
 def open_lockstep_bus(channel: str, kind: str = "virtual") -> can.BusABC:
     """One bus for a lockstep run."""
     if kind == "inproc":
-        from .inproc import InProcessBus
+        from espsim.hil.bus.inproc import InProcessBus
 
         return InProcessBus(channel)
     if kind == "virtual":

@@ -1,5 +1,5 @@
 """Running a scenario: the nodes, the recorder, the metrics. Lockstep here; processes in
-:mod:`hil.processes`."""
+:mod:`espsim.hil.loop.processes`."""
 
 from __future__ import annotations
 
@@ -13,17 +13,16 @@ from typing import Any
 
 import can
 
-from dbc import Codec
-from dbc.errors import EspsimError
-from ecu.calibration import Calibration
-from ecu.node import EcuNode
-from plant.node import PlantNode
-from plant.simulation import PlantSimulation
-from plant.vehicle import Vehicle
-
-from .lockstep import LockstepRunner, virtual_buses
-from .scenario import Scenario
-from .trace import Trace, TruthTrace
+from espsim.dbc import Codec
+from espsim.dbc.errors import EspsimError
+from espsim.ecu.calibration import Calibration
+from espsim.ecu.node import EcuNode
+from espsim.hil.loop.lockstep import LockstepRunner, virtual_buses
+from espsim.hil.report.trace import Trace, TruthTrace
+from espsim.hil.scenarios.scenario import Scenario
+from espsim.plant.node import PlantNode
+from espsim.plant.simulation import PlantSimulation
+from espsim.plant.vehicle import Vehicle
 
 
 class LogFormatError(EspsimError, ValueError):

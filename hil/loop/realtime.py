@@ -12,9 +12,9 @@ from typing import Any, Protocol
 
 import can
 
-from .buses import OneWrite
-from .clock import RealTimeClock
-from .lockstep import Node
+from espsim.hil.bus.opening import OneWrite
+from espsim.hil.loop.clock import RealTimeClock
+from espsim.hil.loop.lockstep import Node
 
 TICK_S = 0.001
 
@@ -77,8 +77,8 @@ def run_realtime(
     latency. It costs about 0.3–2 ms of CPU per deadline.
 
     With ``bus`` the frames the nodes send in one poll leave ``bus`` in one write
-    (:class:`hil.buses.OneWrite`): the ECU's status frames then leave with its brake request
-    instead of after the bus server has handled it. (Not for the plant: its IMU frame, which
+    (:class:`~espsim.hil.bus.opening.OneWrite`): the ECU's status frames then leave with its brake
+    request instead of after the bus server has handled it. (Not for the plant: its IMU frame, which
     starts the ECU's task, would then wait for the other sensor frames.)
     """
     gc.collect()

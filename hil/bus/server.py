@@ -40,7 +40,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from .canbits import ERROR_FRAME_BITS, frame_bits
+from espsim.hil.bus.canbits import ERROR_FRAME_BITS, frame_bits
 
 log = logging.getLogger(__name__)
 

@@ -10,7 +10,7 @@ from typing import Any
 import can
 import numpy as np
 
-from dbc import Codec, MessageStatus, Receiver
+from espsim.dbc import Codec, MessageStatus, Receiver
 
 
 class Trace:

@@ -9,7 +9,7 @@ from typing import Any
 import can
 import can.cli
 
-from dbc.errors import EspsimError
+from espsim.dbc.errors import EspsimError
 
 HINT = (
     "give a bus: -i socketcand -c vcan0 --bus-kwargs host=127.0.0.1 port=29536 (the espsim bus "

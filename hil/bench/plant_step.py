@@ -1,7 +1,8 @@
 """Benchmark (not a test): microseconds per 1 ms plant step for each model.
 
-Run ``python -m hil.bench_models [--vehicle NAME] [--steps N] [--repeat K]``. Each model drives
-a 200° sine with dwell from 80 km/h; the figure is the median over K repeats (min and max shown).
+Run ``python -m espsim.hil.bench.plant_step [--vehicle NAME] [--steps N] [--repeat K]``. Each model
+drives a 200° sine with dwell from 80 km/h; the figure is the median over K repeats (min and max
+shown).
 """
 
 from __future__ import annotations
@@ -10,9 +11,9 @@ import argparse
 import statistics
 import time
 
-from plant.driver import SineWithDwell
-from plant.models import MODELS, Inputs, make_model
-from plant.vehicle import load_vehicle
+from espsim.plant.driver import SineWithDwell
+from espsim.plant.models import MODELS, Inputs, make_model
+from espsim.plant.vehicle import load_vehicle
 
 
 def measure(model_name: str, vehicle_name: str, steps: int) -> float:
@@ -32,7 +33,9 @@ def measure(model_name: str, vehicle_name: str, steps: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m hil.bench_models", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m espsim.hil.bench.plant_step", description=__doc__
+    )
     parser.add_argument("--vehicle", default="article")
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--repeat", type=int, default=7)

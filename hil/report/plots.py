@@ -7,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ecu.esp import EspState
-from plant.vehicle import Vehicle
-
-from .trace import Trace, TruthTrace
+from espsim.ecu.esp import EspState
+from espsim.hil.report.trace import Trace, TruthTrace
+from espsim.plant.vehicle import Vehicle
 
 
 def plot_step_comparison(
@@ -26,7 +25,7 @@ def plot_step_comparison(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from plant.analysis import step_response
+    from espsim.plant.analysis import step_response
 
     out_dir.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(2, 3, figsize=(16, 9), constrained_layout=True)

@@ -2,7 +2,7 @@
 
 A scenario names a manoeuvre kind, the entry speed, the duration, optionally the road friction,
 and a table of the manoeuvre's own parameters. Each kind knows how to drive the car
-(:class:`plant.driver.DriverInput`) and how to evaluate the recorded run.
+(:class:`espsim.plant.driver.DriverInput`) and how to evaluate the recorded run.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from dbc.errors import ParameterError
-from dbc.paramfile import (
+from espsim.dbc.errors import ParameterError
+from espsim.dbc.paramfile import (
     above_below,
     between,
     build,
@@ -29,20 +29,19 @@ from dbc.paramfile import (
     read_toml,
     resolve,
 )
-from plant.driver import (
+from espsim.hil.report.trace import Trace, TruthTrace
+from espsim.hil.scenarios import evaluation
+from espsim.plant.driver import (
     DriverInput,
     PathFollower,
     SineWithDwell,
     SplitMu,
     StepSteer,
 )
-from plant.simulation import PlantSimulation
-from plant.vehicle import Vehicle
+from espsim.plant.simulation import PlantSimulation
+from espsim.plant.vehicle import Vehicle
 
-from . import evaluation
-from .trace import Trace, TruthTrace
-
-SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parent
 KPH = 3.6
 
 

@@ -1,7 +1,8 @@
 """A running plant + ECU pair for tests: lockstep (default) or real processes.
 
-The plant and the ECU sit on two channels joined by a :class:`~hil.gateway.Gateway` that
-carries a :class:`~hil.faults.FaultInjector`. The test's own bus (``can_bus``) and the recorder
+The plant and the ECU sit on two channels joined by a :class:`~espsim.hil.bus.gateway.Gateway` that
+carries a :class:`~espsim.hil.testing.faults.FaultInjector`.
+The test's own bus (``can_bus``) and the recorder
 sit on the ECU's side, so what the test sends reaches the ECU directly and what it reads is what
 the ECU sees. Expectations (:meth:`Sil.expect_signal`, :meth:`expect_state`, :meth:`expect_dtc`)
 advance time until they hold or their deadline passes, then explain themselves.
@@ -15,21 +16,20 @@ from dataclasses import dataclass
 import can
 import numpy as np
 
-from dbc import Codec
-from ecu.calibration import Calibration, load_calibration
-from ecu.esp import EspState
-from ecu.node import EcuNode
-from plant.driver import DriverInput
-from plant.node import PlantNode
-from plant.simulation import PlantSimulation
-from plant.vehicle import Vehicle, load_vehicle
-
-from .faults import FaultInjector
-from .gateway import Gateway
-from .lockstep import LockstepRunner, open_lockstep_bus, unique_channel
-from .run import Recorder
-from .scenario import load_scenario, on_road
-from .trace import Trace
+from espsim.dbc import Codec
+from espsim.ecu.calibration import Calibration, load_calibration
+from espsim.ecu.esp import EspState
+from espsim.ecu.node import EcuNode
+from espsim.hil.bus.gateway import Gateway
+from espsim.hil.loop.lockstep import LockstepRunner, open_lockstep_bus, unique_channel
+from espsim.hil.loop.run import Recorder
+from espsim.hil.report.trace import Trace
+from espsim.hil.scenarios.scenario import load_scenario, on_road
+from espsim.hil.testing.faults import FaultInjector
+from espsim.plant.driver import DriverInput
+from espsim.plant.node import PlantNode
+from espsim.plant.simulation import PlantSimulation
+from espsim.plant.vehicle import Vehicle, load_vehicle
 
 STATES = {s.name.capitalize(): s for s in EspState}
 _STATE_NAMES = {int(s): n for n, s in STATES.items()}

@@ -1,9 +1,9 @@
 """The SIL with real processes: plant and ECU as children on the bus server, in real time.
 
-The same shape as :class:`hil.sil.Sil`: the plant and the ECU on two channels of a bus server
-(run in a thread of this process), a gateway with the fault injector between them (a thread,
-1 ms), the recorder and the test's bus on the ECU's channel. Time is wall-clock seconds since
-both processes were ready (frames and faults before that are at time 0). Processes can be
+The same shape as :class:`~espsim.hil.testing.sil.Sil`: the plant and the ECU on two channels of a
+bus server (run in a thread of this process), a gateway with the fault injector between them (a
+thread, 1 ms), the recorder and the test's bus on the ECU's channel. Time is wall-clock seconds
+since both processes were ready (frames and faults before that are at time 0). Processes can be
 killed and restarted (:meth:`ProcessSil.kill`).
 """
 
@@ -17,12 +17,12 @@ from typing import Any
 
 import can
 
-from .buses import low_latency
-from .busserver import BusServer
-from .gateway import Gateway
-from .processes import Child, ecu_arguments, plant_arguments
-from .run import Recorder
-from .sil import Sil, SilConfig
+from espsim.hil.bus.gateway import Gateway
+from espsim.hil.bus.opening import low_latency
+from espsim.hil.bus.server import BusServer
+from espsim.hil.loop.processes import Child, ecu_arguments, plant_arguments
+from espsim.hil.loop.run import Recorder
+from espsim.hil.testing.sil import Sil, SilConfig
 
 TICK_S = 0.001
 

@@ -19,18 +19,17 @@ from typing import Any
 
 import numpy as np
 
-from dbc import Codec
-from dbc.pure_python import ENVIRONMENT_VARIABLE, build_info
-from ecu.calibration import load_calibration
-from ecu.esp import EspFunction, EspInputs, InputHealth
-from plant.node import PlantNode
-from plant.simulation import PlantSimulation
-from plant.vehicle import load_vehicle
-
-from .lockstep import virtual_buses
-from .processes import ESPSIM_COMMAND
-from .run import RunConfig, run_lockstep
-from .scenario import load_scenario
+from espsim.dbc import Codec
+from espsim.dbc.pure_python import ENVIRONMENT_VARIABLE, build_info
+from espsim.ecu.calibration import load_calibration
+from espsim.ecu.esp import EspFunction, EspInputs, InputHealth
+from espsim.hil.loop.lockstep import virtual_buses
+from espsim.hil.loop.processes import ESPSIM_COMMAND
+from espsim.hil.loop.run import RunConfig, run_lockstep
+from espsim.hil.scenarios.scenario import load_scenario
+from espsim.plant.node import PlantNode
+from espsim.plant.simulation import PlantSimulation
+from espsim.plant.vehicle import load_vehicle
 
 ESPSIM = ESPSIM_COMMAND
 
@@ -58,18 +57,16 @@ def _swd_config(bus: str) -> RunConfig:
 # -- 1. lockstep --------------------------------------------------------------------------
 def breakdown(bus: str = "inproc") -> dict[str, float]:
     """Seconds per simulated second in plant physics, ECU algorithm, codec and bus."""
-    import dbc.receive
-    import dbc.transmit
-    import ecu.esp
-    import plant.simulation
+    from espsim.dbc.receive import Receiver
+    from espsim.dbc.transmit import Transmitter
 
     totals = dict.fromkeys(("plant", "ecu", "codec_encode", "codec_receive", "total"), 0.0)
     cfg = _swd_config(bus)
     patches = [
-        (plant.simulation.PlantSimulation, "step", "plant"),
-        (ecu.esp.EspFunction, "step", "ecu"),
-        (dbc.transmit.Transmitter, "encode", "codec_encode"),
-        (dbc.receive.Receiver, "receive", "codec_receive"),
+        (PlantSimulation, "step", "plant"),
+        (EspFunction, "step", "ecu"),
+        (Transmitter, "encode", "codec_encode"),
+        (Receiver, "receive", "codec_receive"),
     ]
     originals = [(cls, name, getattr(cls, name)) for cls, name, _ in patches]
     try:
@@ -196,7 +193,7 @@ def pure_python_lockstep(repeats: int) -> dict[str, Any]:
 
 
 def _in_pure_python(call: str) -> Any:
-    """``hil.bench.<call>`` evaluated in a child process that imports espsim's sources."""
+    """``<call>`` of this module evaluated in a child process that imports espsim's sources."""
     env = {**os.environ, ENVIRONMENT_VARIABLE: "1"}
     code = f"import json; from hil import bench; print(json.dumps(bench.{call}))"
     result = subprocess.run(
@@ -253,7 +250,7 @@ def processes(seconds: float, repeats: int = 1) -> dict[str, Any]:
 def _process_run(seconds: float) -> dict[str, Any]:
     """One ``espsim run``: sensor-to-brake-request latencies (s), per-message deviations from
     the DBC cycle (s), frames lost, and its JSON report."""
-    from .trace import Trace
+    from espsim.hil.report.trace import Trace
 
     out_dir = Path(_tmpdir()) / "run"
     result = subprocess.run(

@@ -1,0 +1,1 @@
+"""Benchmarks and their targets (``espsim bench``); not part of the test suite."""

@@ -1,0 +1,1 @@
+"""What a run leaves: decoded traces, the recorder, logs and plots."""
