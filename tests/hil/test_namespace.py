@@ -40,9 +40,9 @@ def test_espsim_works_beside_a_distribution_of_a_top_level_name(
     tmp_path: Path, name: str, version: str
 ) -> None:
     target = tmp_path / "site"
+    pip = [sys.executable, "-m", "pip", "install", "--quiet", "--target", str(target)]
     install = subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--quiet", "--target", str(target)]
-        + [f"{name}=={version}"],
+        [*pip, f"{name}=={version}"],
         capture_output=True,
         text=True,
         timeout=300,
