@@ -48,9 +48,9 @@ def run(args: argparse.Namespace) -> int:
 
     from espsim.dbc import Codec
     from espsim.ecu.calibration import load_calibration
-    from espsim.ecu.node import EcuNode
     from espsim.hil.bus.opening import open_bus
     from espsim.hil.loop.realtime import announce, run_realtime, stop_on_signals, write_json
+    from espsim.hil.loop.rig import build_ecu
 
     logging.basicConfig(level=logging.WARNING, format="espsim ecu: %(message)s")
     stop = stop_on_signals()
@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     bus = open_bus(args)
     try:
         sync = None if args.sync_on.lower() == "none" else args.sync_on
-        node = EcuNode(bus, Codec(), calibration, enabled=not args.off, sync_on=sync)
+        node = build_ecu(calibration, bus, Codec(), esp=not args.off, sync_on=sync)
         announce(f"espsim ecu ready: calibration {calibration.name}")
         run_realtime(
             [node],

@@ -63,28 +63,21 @@ def run(args: argparse.Namespace) -> int:
     from espsim.hil.bus.opening import open_bus
     from espsim.hil.loop.clock import RealTimeClock
     from espsim.hil.loop.realtime import announce, run_realtime, stop_on_signals, write_json
-    from espsim.hil.report.trace import TruthTrace
+    from espsim.hil.loop.rig import build_plant
     from espsim.hil.scenarios.scenario import load_scenario, on_road
-    from espsim.plant.node import PlantNode
-    from espsim.plant.simulation import PlantSimulation
     from espsim.plant.vehicle import load_vehicle
 
     stop = stop_on_signals()
     scenario, vehicle = on_road(load_scenario(args.scenario), load_vehicle(args.vehicle), args.mu)
-    driver = scenario.driver(vehicle)
-    sim = PlantSimulation(vehicle, driver)
-    truth = TruthTrace()
     duration = args.duration if args.duration is not None else scenario.duration_s
-
-    def record(t: float, s: Any, u: Any) -> None:
-        if t <= duration + 1e-9:
-            truth.record(t, s, u, sim.steering_wheel_deg())
-
-    sim.on_step = record
     bus = open_bus(args)
     try:
         codec = Codec()
-        node = PlantNode(bus, codec, sim, seed=args.seed)
+        plant = build_plant(
+            vehicle, scenario.driver(vehicle), bus, codec, seed=args.seed, truth_until_s=duration
+        )
+        node, sim, truth = plant.node, plant.sim, plant.truth
+        assert truth is not None
         announce(f"espsim plant ready: {scenario.name}, {vehicle.name}, {duration:g} s")
         if args.start_on:
             wait_for_frame(bus, codec.network.message(args.start_on).frame_id, stop)

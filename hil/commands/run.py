@@ -77,22 +77,14 @@ def add_subparser(subparsers: Any) -> None:
 
 def build_config(args: argparse.Namespace) -> Any:
     from espsim.dbc.errors import ParameterError
-    from espsim.ecu.calibration import available_calibrations, load_calibration
+    from espsim.ecu.calibration import load_calibration
+    from espsim.hil.loop.rig import default_calibration
     from espsim.hil.loop.run import RunConfig
     from espsim.hil.scenarios.scenario import load_scenario, on_road
     from espsim.plant.vehicle import load_vehicle
 
     scenario, vehicle = on_road(load_scenario(args.scenario), load_vehicle(args.vehicle), args.mu)
-    calibration_name = args.calibration
-    if calibration_name is None:
-        if vehicle.name not in available_calibrations():
-            raise ParameterError(
-                args.vehicle,
-                "calibration",
-                f"no calibration named {vehicle.name!r}; give --calibration "
-                f"({', '.join(available_calibrations())} or a file)",
-            )
-        calibration_name = vehicle.name
+    calibration_name = args.calibration or default_calibration(vehicle, args.vehicle)
     if args.duration is not None and not args.duration > 0:
         raise ParameterError("--duration", "", f"{args.duration!r} must be > 0 s")
     out: Path = args.out

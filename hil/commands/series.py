@@ -65,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from espsim.ecu.calibration import load_calibration
+    from espsim.hil.loop.rig import default_calibration
     from espsim.hil.loop.run import RunConfig, metrics, run_lockstep
     from espsim.hil.scenarios.scenario import load_scenario, reference_amplitude
     from espsim.plant.vehicle import load_vehicle
@@ -72,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     vehicle = load_vehicle(args.vehicle)
     if args.mu is not None:
         vehicle = vehicle.with_mu(args.mu)
-    calibration = load_calibration(args.calibration or vehicle.name)
+    calibration = load_calibration(args.calibration or default_calibration(vehicle, args.vehicle))
     base = load_scenario("sine-with-dwell")
     a_ref = reference_amplitude(vehicle)
     steps = amplitudes(a_ref, args.max_a)

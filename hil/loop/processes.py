@@ -29,7 +29,8 @@ import can
 from espsim.dbc import Codec
 from espsim.dbc.errors import EspsimError
 from espsim.hil.bus.opening import low_latency
-from espsim.hil.loop.run import Recorder, RunConfig, RunResult, open_log
+from espsim.hil.loop.run import RunConfig, RunResult
+from espsim.hil.report.recorder import Recorder, open_log
 from espsim.hil.report.trace import Trace, TruthTrace
 
 STARTUP_TIMEOUT_S = 30.0

@@ -1,32 +1,20 @@
-"""Running a scenario: the nodes, the recorder, the metrics. Lockstep here; processes in
-:mod:`espsim.hil.loop.processes`."""
+"""Running a scenario: what to run, the lockstep run, the metrics of a run. Processes in
+:mod:`espsim.hil.loop.processes`; the nodes are wired in :mod:`espsim.hil.loop.rig`."""
 
 from __future__ import annotations
 
 import math
-import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import can
-
-from espsim.dbc import Codec
-from espsim.dbc.errors import EspsimError
 from espsim.ecu.calibration import Calibration
-from espsim.ecu.node import EcuNode
-from espsim.hil.loop.lockstep import LockstepRunner, virtual_buses
+from espsim.hil.loop.rig import LockstepRig, Setup
+from espsim.hil.report.recorder import open_log
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios.scenario import Scenario
-from espsim.plant.node import PlantNode
-from espsim.plant.simulation import PlantSimulation
 from espsim.plant.vehicle import Vehicle
-
-
-class LogFormatError(EspsimError, ValueError):
-    """No python-can writer for the log file's extension (or its library is missing)."""
 
 
 @dataclass(frozen=True)
@@ -45,6 +33,11 @@ class RunConfig:
     child processes; the objects' names by default."""
     vehicle_ref: str | None = None
     calibration_ref: str | None = None
+
+    @property
+    def setup(self) -> Setup:
+        """What the rig runs."""
+        return Setup(self.scenario, self.vehicle, self.calibration, esp=self.esp, seed=self.seed)
 
     @property
     def duration(self) -> float:
@@ -79,90 +72,28 @@ class RunResult:
     """Every ECU cycle's compute time (lockstep runs)."""
 
 
-class Recorder:
-    """A bus listener: decodes into a :class:`Trace` and writes a python-can log."""
-
-    def __init__(self, bus: can.BusABC, trace: Trace, writer: can.Listener | None = None) -> None:
-        self.bus = bus
-        self.trace = trace
-        self.writer = writer
-
-    def poll(self, now: float) -> None:
-        while (msg := self.bus.recv(timeout=0.0)) is not None:
-            self.take(msg, now)
-
-    def take(self, msg: can.Message, now: float | None = None) -> None:
-        """Record ``msg``, at ``now`` (its arrival) or else at its own timestamp."""
-        self.trace.on_frame(msg, msg.timestamp if now is None else now)
-        if self.writer is not None:
-            self.writer.on_message_received(msg)
-
-    def record_until(
-        self,
-        stop: threading.Event,
-        lock: threading.Lock | None = None,
-        clock: Callable[[], float] | None = None,
-    ) -> None:
-        """A recording thread's loop: take every frame until ``stop``. ``clock`` (s) re-times
-        each frame as it arrives; ``lock`` is held while it is recorded."""
-        recv = self.bus.recv
-        while not stop.is_set():
-            msg = recv(timeout=0.05)
-            if msg is None:
-                continue
-            if clock is not None:
-                msg.timestamp = clock()
-            if lock is None:
-                self.take(msg)
-            else:
-                with lock:
-                    self.take(msg)
-
-
-def open_log(path: Path | None) -> can.Listener | None:
-    """A python-can writer chosen by extension (.log = candump -L, .asc, .blf, .mf4, ...)."""
-    if path is None:
-        return None
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        return can.Logger(str(path))
-    except NotImplementedError as exc:  # e.g. .mf4 without asammdf
-        raise LogFormatError(f"{path}: {exc} (pip install 'espsim[mf4]')") from None
-    except ValueError as exc:  # an extension python-can has no writer for
-        raise LogFormatError(f"{path}: {exc}") from None
-
-
 def run_lockstep(cfg: RunConfig) -> RunResult:
     """Plant, ECU (unless ``esp`` is off) and a recorder in one process, stepped at 1 ms."""
-    codec = Codec()
-    driver = cfg.scenario.driver(cfg.vehicle)
-    sim = PlantSimulation(cfg.vehicle, driver)
-    truth = TruthTrace()
-    sim.on_step = lambda t, s, u: truth.record(t, s, u, sim.steering_wheel_deg())
     writer = open_log(cfg.log_path)
-    trace = Trace(codec)
     try:
-        with virtual_buses(3, kind=cfg.bus) as (plant_bus, ecu_bus, probe):
-            plant = PlantNode(plant_bus, codec, sim, seed=cfg.seed)
-            ecu = EcuNode(ecu_bus, codec, cfg.calibration, enabled=cfg.esp)
-            recorder = Recorder(probe, trace, writer)
+        with LockstepRig(cfg.setup, bus=cfg.bus, writer=writer) as rig:
             start = time.perf_counter()
-            LockstepRunner([plant, ecu, recorder]).run(cfg.duration)
+            rig.run(cfg.duration)
             wall = time.perf_counter() - start
     finally:
         if writer is not None:
             writer.stop()
     result = RunResult(
         "lockstep",
-        trace,
-        truth,
-        plant.summary(),
-        ecu.summary(),
+        rig.trace,
+        rig.truth,
+        rig.plant.summary(),
+        rig.ecu.summary(),
         wall,
-        sim.t,
-        ecu_cycle_times_s=list(ecu.cycle_times_s),
+        rig.sim.t,
+        ecu_cycle_times_s=list(rig.ecu.cycle_times_s),
     )
-    result.evaluation = cfg.scenario.evaluate(trace, truth, cfg.vehicle)
+    result.evaluation = cfg.scenario.evaluate(rig.trace, rig.truth, cfg.vehicle)
     return result
 
 

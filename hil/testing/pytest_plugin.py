@@ -76,12 +76,7 @@ def sil(request: pytest.FixtureRequest) -> Iterator[Sil]:
         raise pytest.UsageError(f"sil mode must be lockstep or processes, not {config.mode!r}")
     threads_before = set(threading.enumerate())
     children_before = _children() if os.path.isdir("/proc") else set()
-    if config.mode == "processes":
-        from espsim.hil.testing.sil_processes import ProcessSil
-
-        rig: Sil = ProcessSil(config)
-    else:
-        rig = Sil(config)
+    rig = Sil(config)
     try:
         yield rig
     finally:
@@ -99,9 +94,7 @@ def sil(request: pytest.FixtureRequest) -> Iterator[Sil]:
     if children:
         leaks.append("child processes " + ", ".join(map(str, sorted(children))))
     channels = sorted(c for c in _virtual_channels() if c.startswith(rig.channel))
-    server = getattr(rig, "_server", None)
-    if server is not None:
-        leaks.append("the bus server (still running)")
+    leaks += rig.leftovers()
     if channels:
         leaks.append("virtual bus channels " + ", ".join(channels))
     if leaks:

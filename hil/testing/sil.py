@@ -12,24 +12,20 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import can
 import numpy as np
 
 from espsim.dbc import Codec
-from espsim.ecu.calibration import Calibration, load_calibration
+from espsim.ecu.calibration import Calibration
+from espsim.ecu.diagnostics import DtcMemory
 from espsim.ecu.esp import EspState
-from espsim.ecu.node import EcuNode
 from espsim.hil.bus.gateway import Gateway
-from espsim.hil.loop.lockstep import LockstepRunner, open_lockstep_bus, unique_channel
-from espsim.hil.loop.run import Recorder
 from espsim.hil.report.trace import Trace
-from espsim.hil.scenarios.scenario import load_scenario, on_road
 from espsim.hil.testing.faults import FaultInjector
 from espsim.plant.driver import DriverInput
-from espsim.plant.node import PlantNode
-from espsim.plant.simulation import PlantSimulation
-from espsim.plant.vehicle import Vehicle, load_vehicle
+from espsim.plant.vehicle import Vehicle
 
 STATES = {s.name.capitalize(): s for s in EspState}
 _STATE_NAMES = {int(s): n for n, s in STATES.items()}
@@ -53,70 +49,105 @@ class SilConfig:
     mode: str = "lockstep"
 
 
-class Sil:
-    """Plant, gateway with faults, ECU, recorder and the test's bus, in lockstep."""
+class SilRig(Protocol):
+    """What :class:`Sil`'s expectations run on: a plant + ECU pair with a recorder on the
+    ECU's side, a fault injector between them and a bus for the test."""
 
-    def __init__(self, config: SilConfig | None = None, channel: str | None = None) -> None:
+    codec: Codec
+    trace: Trace
+    injector: FaultInjector
+    channel: str
+    can_bus: can.BusABC | None
+    gateway: Gateway | None
+
+    @property
+    def now(self) -> float: ...
+
+    def start(self) -> None: ...
+
+    def stop(self) -> None: ...
+
+    def run(self, seconds: float) -> float: ...
+
+    def run_until(
+        self, condition: Callable[[], bool], within: float, step: float | None = None
+    ) -> bool: ...
+
+    def dtc_memory(self) -> DtcMemory | None:
+        """The ECU's DTC memory where this process can read it, else None."""
+
+    def leftovers(self) -> list[str]:
+        """What is still running after :meth:`stop` (for the fixture's leak check)."""
+
+
+def make_rig(config: SilConfig, channel: str | None = None) -> SilRig:
+    """The rig for ``config.mode``: ``lockstep`` (in this process) or ``processes``."""
+    if config.mode == "lockstep":
+        from espsim.hil.testing.sil_lockstep import LockstepSilRig
+
+        return LockstepSilRig(config, channel)
+    if config.mode == "processes":
+        from espsim.hil.testing.sil_processes import ProcessSilRig
+
+        return ProcessSilRig(config, channel)
+    raise ValueError(f"sil mode must be lockstep or processes, not {config.mode!r}")
+
+
+class Sil:
+    """Expectations over a running plant + ECU pair (:class:`SilRig`): lockstep by default,
+    real processes with ``SilConfig(mode="processes")``."""
+
+    def __init__(
+        self, config: SilConfig | None = None, channel: str | None = None, rig: SilRig | None = None
+    ) -> None:
         self.config = config or SilConfig()
-        self.channel = channel or unique_channel("sil")
-        self.codec = Codec()
-        self.injector = FaultInjector(self.codec, seed=self.config.seed)
-        self.trace = Trace(self.codec)
-        self._buses: list[can.BusABC] = []
-        self._started = False
-        self.plant: PlantNode | None = None
-        self.ecu: EcuNode | None = None
-        self.gateway: Gateway | None = None
-        self.can_bus: can.BusABC | None = None
-        self._runner: LockstepRunner | None = None
+        self.rig = rig if rig is not None else make_rig(self.config, channel)
+
+    def __getattr__(self, name: str) -> Any:
+        """What only one kind of rig has (``plant``, ``ecu``, ``sim`` in lockstep; ``kill``,
+        ``children`` with processes) comes from the rig."""
+        if name == "rig":  # not set yet: __init__ failed
+            raise AttributeError(name)
+        return getattr(self.rig, name)
+
+    @property
+    def codec(self) -> Codec:
+        return self.rig.codec
+
+    @property
+    def trace(self) -> Trace:
+        """Every frame the ECU's side carried, decoded."""
+        return self.rig.trace
+
+    @property
+    def injector(self) -> FaultInjector:
+        return self.rig.injector
+
+    @property
+    def channel(self) -> str:
+        """The bus channel name every bus of this SIL starts with."""
+        return self.rig.channel
+
+    @property
+    def can_bus(self) -> can.BusABC | None:
+        """The test's bus on the ECU's side (after :meth:`start`)."""
+        return self.rig.can_bus
+
+    @property
+    def gateway(self) -> Gateway | None:
+        return self.rig.gateway
 
     # -- lifecycle -----------------------------------------------------------------------
     def start(self) -> Sil:
-        if self._started:
-            return self
-        cfg = self.config
-        vehicle = cfg.vehicle if isinstance(cfg.vehicle, Vehicle) else load_vehicle(cfg.vehicle)
-        scenario, vehicle = on_road(load_scenario(cfg.scenario), vehicle, cfg.mu)
-        self.vehicle = vehicle
-        self.scenario = scenario
-        driver = cfg.driver or scenario.driver(vehicle)
-        calibration = (
-            cfg.calibration
-            if isinstance(cfg.calibration, Calibration)
-            else load_calibration(cfg.calibration or vehicle.name)
-        )
-
-        def bus(side: str) -> can.BusABC:
-            b = open_lockstep_bus(f"{self.channel}-{side}", "virtual")
-            self._buses.append(b)
-            return b
-
-        plant_bus, gw_a, gw_b, ecu_bus, probe, test_bus = (
-            bus("plant"),
-            bus("plant"),
-            bus("ecu"),
-            bus("ecu"),
-            bus("ecu"),
-            bus("ecu"),
-        )
-        self.sim = PlantSimulation(vehicle, driver)
-        self.plant = PlantNode(plant_bus, self.codec, self.sim, seed=cfg.seed)
-        self.ecu = EcuNode(ecu_bus, self.codec, calibration, enabled=cfg.esp)
-        self.gateway = Gateway(gw_a, gw_b, [self.injector], [self.injector])
-        self.gateway.sources_b.append(self.injector.tick)
-        self.recorder = Recorder(probe, self.trace)
-        self.can_bus = test_bus
-        self._runner = LockstepRunner(
-            [self.plant, self.gateway, self.ecu, self.gateway, self.recorder]
-        )
-        self._started = True
+        self.rig.start()
         return self
 
     def stop(self) -> None:
-        for b in self._buses:
-            b.shutdown()
-        self._buses.clear()
-        self._started = False
+        self.rig.stop()
+
+    def leftovers(self) -> list[str]:
+        """What is still running after :meth:`stop`."""
+        return self.rig.leftovers()
 
     def __enter__(self) -> Sil:
         return self.start()
@@ -127,25 +158,20 @@ class Sil:
     # -- time ----------------------------------------------------------------------------
     @property
     def now(self) -> float:
-        """Simulated seconds since the start."""
-        return self._runner.clock.now() if self._runner else 0.0
+        """Seconds since the start (simulated in lockstep, wall-clock with processes)."""
+        return self.rig.now
 
     def run(self, seconds: float) -> float:
         """Advance by ``seconds``; returns the new time."""
-        self.start()
-        assert self._runner is not None
-        return self._runner.run(seconds)
+        self.rig.start()
+        return self.rig.run(seconds)
 
-    def run_until(self, condition: Callable[[], bool], within: float, step: float = 0.001) -> bool:
+    def run_until(
+        self, condition: Callable[[], bool], within: float, step: float | None = None
+    ) -> bool:
         """Advance until ``condition()`` or ``within`` seconds; True when it held."""
-        self.start()
-        deadline = self.now + within
-        while True:
-            if condition():
-                return True
-            if self.now >= deadline - 1e-9:
-                return False
-            self.run(step)
+        self.rig.start()
+        return self.rig.run_until(condition, within, step)
 
     # -- recorded signals ----------------------------------------------------------------
     def signal(self, message: str, signal: str) -> tuple[np.ndarray, np.ndarray]:
@@ -229,8 +255,12 @@ class Sil:
     def expect_dtc(self, code: str, within: float = 1.0) -> None:
         """Wait until the ECU has DTC ``code`` (e.g. U0126) active (test failed)."""
         self.start()
-        assert self.ecu is not None
-        memory = self.ecu.esp.dtcs
+        memory = self.rig.dtc_memory()
+        if memory is None:
+            raise NotImplementedError(
+                "expect_dtc reads the ECU's DTC memory, which a separate ECU process does not "
+                "share: use lockstep mode (UDS diagnostics will make it possible over CAN)"
+            )
         start = self.now
         if self.run_until(lambda: any(r.definition.code == code for r in memory.active()), within):
             return

@@ -1,10 +1,10 @@
 """The SIL with real processes: plant and ECU as children on the bus server, in real time.
 
-The same shape as :class:`~espsim.hil.testing.sil.Sil`: the plant and the ECU on two channels of a
-bus server (run in a thread of this process), a gateway with the fault injector between them (a
-thread, 1 ms), the recorder and the test's bus on the ECU's channel. Time is wall-clock seconds
-since both processes were ready (frames and faults before that are at time 0). Processes can be
-killed and restarted (:meth:`ProcessSil.kill`).
+A :class:`~espsim.hil.testing.sil.SilRig` for :class:`~espsim.hil.testing.sil.Sil`: the plant
+and the ECU on two channels of a bus server (run in a thread of this process), a gateway with
+the fault injector between them (a thread, 1 ms), the recorder and the test's bus on the ECU's
+channel. Time is wall-clock seconds since both processes were ready (frames and faults before
+that are at time 0). Processes can be killed and restarted (:meth:`ProcessSilRig.kill`).
 """
 
 from __future__ import annotations
@@ -12,26 +12,42 @@ from __future__ import annotations
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import can
 
+from espsim.dbc import Codec
+from espsim.ecu.diagnostics import DtcMemory
 from espsim.hil.bus.gateway import Gateway
 from espsim.hil.bus.opening import low_latency
 from espsim.hil.bus.server import BusServer
+from espsim.hil.loop.lockstep import unique_channel
 from espsim.hil.loop.processes import Child, ecu_arguments, plant_arguments
-from espsim.hil.loop.run import Recorder
-from espsim.hil.testing.sil import Sil, SilConfig
+from espsim.hil.loop.rig import default_calibration
+from espsim.hil.report.recorder import Recorder
+from espsim.hil.report.trace import Trace
+from espsim.hil.testing.faults import FaultInjector
+from espsim.hil.testing.sil import SilConfig
+from espsim.plant.vehicle import load_vehicle
 
 TICK_S = 0.001
 
 
-class ProcessSil(Sil):
-    """:class:`Sil` with the plant and the ECU as separate OS processes."""
+class ProcessSilRig:
+    """The plant and the ECU as separate OS processes on an in-thread bus server."""
 
-    def __init__(self, config: SilConfig | None = None, channel: str | None = None) -> None:
-        super().__init__(config, channel)
+    def __init__(self, config: SilConfig, channel: str | None = None) -> None:
+        self.config = config
+        self.channel = channel or unique_channel("sil")
+        self.codec = Codec()
+        self.injector = FaultInjector(self.codec, seed=config.seed)
+        self.trace = Trace(self.codec)
+        self.can_bus: can.BusABC | None = None
+        self.gateway: Gateway | None = None
+        self._buses: list[can.BusABC] = []
+        self._started = False
         self.children: dict[str, Child] = {}
         self._args: dict[str, list[str]] = {}
         self._server: BusServer | None = None
@@ -44,9 +60,9 @@ class ProcessSil(Sil):
         self._work = tempfile.TemporaryDirectory(prefix="espsim-sil-")
 
     # -- lifecycle -----------------------------------------------------------------------
-    def start(self) -> ProcessSil:
+    def start(self) -> None:
         if self._started:
-            return self
+            return
         cfg = self.config
         if (
             not isinstance(cfg.vehicle, str)
@@ -58,7 +74,7 @@ class ProcessSil(Sil):
                 "file (the processes load them), not as objects or a driver"
             )
         vehicle: str = cfg.vehicle
-        calibration: str = cfg.calibration or vehicle
+        calibration: str = cfg.calibration or default_calibration(load_vehicle(vehicle), vehicle)
         self._server = BusServer(port=0).start()
         host, port = self._server.host, self._server.port
 
@@ -101,7 +117,6 @@ class ProcessSil(Sil):
         self.children["ecu"].wait_line("espsim ecu ready")
         self._t0 = time.monotonic()  # the one time origin: frames before it are at 0
         self._started = True
-        return self
 
     def _spawn_threads(self) -> None:
         def gateway_loop() -> None:
@@ -165,8 +180,11 @@ class ProcessSil(Sil):
             time.sleep(min(0.01, max(0.0, end - self.now)))
         return self.now
 
-    def run_until(self, condition: Any, within: float, step: float = 0.005) -> bool:
+    def run_until(
+        self, condition: Callable[[], bool], within: float, step: float | None = None
+    ) -> bool:
         self.start()
+        step = 0.005 if step is None else step
         deadline = self.now + within
         while True:
             with self._lock:
@@ -207,8 +225,8 @@ class ProcessSil(Sil):
                 self._kills[i] = (name, -1.0, None)
         return restarts
 
-    def expect_dtc(self, code: str, within: float = 1.0) -> None:
-        raise NotImplementedError(
-            "expect_dtc reads the ECU's DTC memory, which a separate ECU process does not "
-            "share: use lockstep mode (UDS diagnostics will make it possible over CAN)"
-        )
+    def dtc_memory(self) -> DtcMemory | None:
+        return None  # in the ECU process
+
+    def leftovers(self) -> list[str]:
+        return ["the bus server (still running)"] if self._server is not None else []

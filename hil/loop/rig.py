@@ -1,0 +1,223 @@
+"""The one place that wires a plant and an ECU: every runner builds its nodes here.
+
+``espsim run`` (lockstep and processes), the SIL fixture, ``espsim series``, ``espsim bench``
+and the ``espsim plant`` / ``espsim ecu`` processes all take their parts from this module:
+
+- :func:`resolve` turns what a user names (scenario, vehicle, calibration, friction) into a
+  :class:`Setup`, with the one rule for the default calibration (:func:`default_calibration`);
+- :func:`build_plant` and :func:`build_ecu` make the two nodes on a bus;
+- :class:`LockstepRig` puts them on in-process buses with a stepped clock, either on one
+  channel (``espsim run --lockstep``) or on two channels joined by a gateway that carries
+  rules such as fault injection (the SIL fixture), with a recorder and a bus for a test.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import can
+
+from espsim.dbc import Codec
+from espsim.dbc.errors import ParameterError
+from espsim.ecu.calibration import Calibration, available_calibrations, load_calibration
+from espsim.ecu.node import EcuNode
+from espsim.hil.bus.gateway import Gateway, Rule, Source
+from espsim.hil.loop.lockstep import LockstepRunner, Node, open_lockstep_bus, unique_channel
+from espsim.hil.report.recorder import Recorder
+from espsim.hil.report.trace import Trace, TruthTrace
+from espsim.hil.scenarios.scenario import Scenario, load_scenario, on_road
+from espsim.plant.driver import DriverInput
+from espsim.plant.node import PlantNode
+from espsim.plant.simulation import PlantSimulation
+from espsim.plant.vehicle import Vehicle, load_vehicle
+
+
+def default_calibration(vehicle: Vehicle, source: str | None = None) -> str:
+    """The calibration named like the vehicle: the one default of every runner. A clear error
+    when the packaged calibrations have none of that name (naming ``source``, how the user
+    named the vehicle)."""
+    names = available_calibrations()
+    if vehicle.name not in names:
+        raise ParameterError(
+            source or vehicle.name,
+            "calibration",
+            f"no calibration named {vehicle.name!r}; give --calibration "
+            f"(SilConfig.calibration in a test): {', '.join(names)} or a file",
+        )
+    return vehicle.name
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What a rig runs: the scenario, the car on its road, the ECU's calibration."""
+
+    scenario: Scenario
+    vehicle: Vehicle
+    calibration: Calibration
+    esp: bool = True
+    """The ESP function on (off: the ECU runs, reports ``Off`` and never brakes)."""
+    seed: int = 0
+    """Seeds every sensor's noise."""
+    driver: DriverInput | None = None
+    """Driver inputs instead of the scenario's own."""
+
+    def make_driver(self) -> DriverInput:
+        return self.driver if self.driver is not None else self.scenario.driver(self.vehicle)
+
+
+def resolve(
+    scenario: str | Scenario,
+    vehicle: str | Vehicle,
+    calibration: str | Calibration | None = None,
+    *,
+    mu: float | None = None,
+    esp: bool = True,
+    seed: int = 0,
+    driver: DriverInput | None = None,
+) -> Setup:
+    """A :class:`Setup` from names, files or objects. The road friction is ``mu`` over the
+    scenario's over the vehicle's own; the calibration defaults to the vehicle's name."""
+    if isinstance(scenario, str):
+        scenario = load_scenario(scenario)
+    source = vehicle if isinstance(vehicle, str) else None
+    if isinstance(vehicle, str):
+        vehicle = load_vehicle(vehicle)
+    scenario, vehicle = on_road(scenario, vehicle, mu)
+    if not isinstance(calibration, Calibration):
+        calibration = load_calibration(calibration or default_calibration(vehicle, source))
+    return Setup(scenario, vehicle, calibration, esp=esp, seed=seed, driver=driver)
+
+
+@dataclass
+class PlantSide:
+    """The plant's simulation, its node on the bus and (optionally) its true states."""
+
+    sim: PlantSimulation
+    node: PlantNode
+    truth: TruthTrace | None
+
+
+def build_plant(
+    vehicle: Vehicle,
+    driver: DriverInput,
+    bus: can.BusABC,
+    codec: Codec,
+    *,
+    seed: int = 0,
+    truth: bool = True,
+    truth_until_s: float | None = None,
+) -> PlantSide:
+    """The plant node on ``bus``; with ``truth`` its every step is kept (up to
+    ``truth_until_s`` s of simulated time, when given)."""
+    sim = PlantSimulation(vehicle, driver)
+    states = TruthTrace() if truth else None
+    if states is not None:
+        if truth_until_s is None:
+            sim.on_step = lambda t, s, u: states.record(t, s, u, sim.steering_wheel_deg())
+        else:
+            end = truth_until_s + 1e-9
+
+            def record(t: float, s: object, u: object) -> None:
+                if t <= end:
+                    states.record(t, s, u, sim.steering_wheel_deg())
+
+            sim.on_step = record
+    return PlantSide(sim, PlantNode(bus, codec, sim, seed=seed), states)
+
+
+def build_ecu(
+    calibration: Calibration,
+    bus: can.BusABC,
+    codec: Codec,
+    *,
+    esp: bool = True,
+    sync_on: str | None = None,
+) -> EcuNode:
+    """The ECU node on ``bus``: espsim's ESP function with ``calibration``."""
+    return EcuNode(bus, codec, calibration, enabled=esp, sync_on=sync_on)
+
+
+class LockstepRig:
+    """Plant, ECU and recorder on in-process python-can buses, stepped at 1 ms.
+
+    Without ``gateway_rules`` the nodes share one channel (``espsim run --lockstep``). With
+    them (even empty) the plant and the ECU sit on two channels joined by a :class:`Gateway`
+    carrying the rules (``sources`` add frames on the ECU's side, e.g. a fault injector's);
+    the recorder and ``test_bus`` sit on the ECU's side, so they see what the ECU sees.
+    ``bus`` is ``"inproc"`` (espsim's copy-free bus) or ``"virtual"`` (python-can's).
+    """
+
+    def __init__(
+        self,
+        setup: Setup,
+        *,
+        bus: str = "inproc",
+        channel: str | None = None,
+        codec: Codec | None = None,
+        trace: Trace | None = None,
+        writer: can.Listener | None = None,
+        record: bool = True,
+        truth: bool = True,
+        gateway_rules: Sequence[Rule] | None = None,
+        sources: Sequence[Source] = (),
+        test_bus: bool = False,
+    ) -> None:
+        self.setup = setup
+        self.codec = codec or Codec()
+        self.trace = trace if trace is not None else Trace(self.codec)
+        self.channel = channel or unique_channel()
+        self._buses: list[can.BusABC] = []
+        plant_side = "plant" if gateway_rules is not None else ""
+        ecu_side = "ecu" if gateway_rules is not None else ""
+        plant_bus = self._bus(plant_side, bus)
+        self.gateway: Gateway | None = None
+        if gateway_rules is not None:
+            gw_a, gw_b = self._bus(plant_side, bus), self._bus(ecu_side, bus)
+            self.gateway = Gateway(gw_a, gw_b, list(gateway_rules), list(gateway_rules))
+            self.gateway.sources_b.extend(sources)
+        ecu_bus = self._bus(ecu_side, bus)
+        probe = self._bus(ecu_side, bus) if record else None
+        self.can_bus = self._bus(ecu_side, bus) if test_bus else None
+        plant = build_plant(
+            setup.vehicle, setup.make_driver(), plant_bus, self.codec, seed=setup.seed, truth=truth
+        )
+        self.sim = plant.sim
+        self.plant = plant.node
+        self.truth = plant.truth
+        self.ecu = build_ecu(setup.calibration, ecu_bus, self.codec, esp=setup.esp)
+        self.recorder = Recorder(probe, self.trace, writer) if probe is not None else None
+        nodes: list[Node] = [self.plant]
+        if self.gateway is not None:
+            nodes += [self.gateway, self.ecu, self.gateway]
+        else:
+            nodes.append(self.ecu)
+        if self.recorder is not None:
+            nodes.append(self.recorder)
+        self.runner = LockstepRunner(nodes)
+
+    def _bus(self, side: str, kind: str) -> can.BusABC:
+        bus = open_lockstep_bus(f"{self.channel}-{side}" if side else self.channel, kind)
+        self._buses.append(bus)
+        return bus
+
+    @property
+    def now(self) -> float:
+        """Simulated seconds since the start."""
+        return self.runner.clock.now()
+
+    def run(self, seconds: float) -> float:
+        """Advance by ``seconds``; returns the new time (s)."""
+        return self.runner.run(seconds)
+
+    def close(self) -> None:
+        """Shut every bus down (idempotent)."""
+        for bus in self._buses:
+            bus.shutdown()
+        self._buses.clear()
+
+    def __enter__(self) -> LockstepRig:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
