@@ -36,6 +36,7 @@ COMPILED = [
     "dbc/receive.py",
     "dbc/spec.py",
     "dbc/transmit.py",
+    "dbc/units.py",
     # the ECU: every 10 ms cycle and every received frame
     "ecu/allocation.py",
     "ecu/control.py",

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import math
 
+from espsim.dbc.units import GRAVITY
 from espsim.ecu.calibration import Allocation, NominalVehicle
 
-GRAVITY = 9.81
 Wheels = tuple[float, float, float, float]
 ZERO4: Wheels = (0.0, 0.0, 0.0, 0.0)
 MIN_LEVER_M = 1e-3

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from espsim.dbc.units import KPH_PER_MPS
 from espsim.ecu.calibration import Controller as ControllerCal
 from espsim.ecu.gains import GainSchedule
 from espsim.ecu.reference import Target
@@ -32,7 +33,7 @@ class YawController:
         self._exit = math.radians(cal.exit_yaw_rate_error_deg_s)
         self._deadband = math.radians(cal.deadband_yaw_rate_deg_s)
         self._beta_margin = math.radians(cal.entry_side_slip_margin_deg)
-        self._min_speed = cal.min_speed_kph / 3.6
+        self._min_speed = cal.min_speed_kph / KPH_PER_MPS
 
     def reset(self) -> None:
         self.intervening = False

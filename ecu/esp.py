@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 from mypy_extensions import mypyc_attr
 
+from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 from espsim.ecu.allocation import ZERO4, Wheels, allocate, brake_yaw_moment, rate_limit
 from espsim.ecu.calibration import Calibration
 from espsim.ecu.control import YawController
@@ -23,8 +24,6 @@ from espsim.ecu.model import Bicycle
 from espsim.ecu.reference import FrictionEstimate, ReferenceModel, Target, desired_yaw_rate
 from espsim.ecu.speed import SpeedEstimator
 
-GRAVITY = 9.81
-KPH = 3.6
 TIME_SLACK_S = 1e-6
 STEER_LEAK_PER_S = 0.05
 """1/s: how fast the angle-vs-speed mismatch of the steering sensor is forgotten."""
@@ -132,7 +131,7 @@ class EspFunction:
         yaw = None if inp.yaw_rate_deg_s is None else math.radians(inp.yaw_rate_deg_s)
         wheels = None
         if inp.wheel_kph is not None:
-            wheels = tuple(None if v is None else v / KPH for v in inp.wheel_kph)
+            wheels = tuple(None if v is None else v / KPH_PER_MPS for v in inp.wheel_kph)
         vx = self.speed.step(dt, wheels, inp.pressures_bar, yaw, inp.long_accel, delta)  # type: ignore[arg-type]
         speed = vx or 0.0
         self.mu = mu = self.friction.update(dt, inp.lat_accel, inp.long_accel)

@@ -15,12 +15,12 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from filterpy.kalman import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
+from espsim.dbc.units import GRAVITY
 from espsim.ecu.calibration import Estimator as EstimatorCal
 from espsim.ecu.calibration import NominalVehicle
 from espsim.ecu.kalman import Kalman2
 from espsim.ecu.model import Bicycle, discretise
 
-GRAVITY = 9.81
 MIN_SPEED = 3.0
 """m/s: below this the bicycle model is not used (the state is held at zero slip)."""
 

@@ -21,6 +21,7 @@ import can
 
 from espsim.dbc import Codec, MessageState
 from espsim.dbc.spec import MessageSpec
+from espsim.dbc.units import KPH_PER_MPS
 from espsim.ecu.calibration import Calibration
 from espsim.ecu.esp import EspFunction, EspInputs, EspOutputs, EspState, InputHealth
 
@@ -223,7 +224,7 @@ class EcuNode:
                     "ESP_SideSlipAngle": math.degrees(out.side_slip_rad),
                     "ESP_YawRateRef": math.degrees(out.yaw_rate_ref_rad_s),
                     "ESP_YawMomentReq": out.yaw_moment_nm,
-                    "ESP_VehicleSpeed": out.speed_mps * 3.6,
+                    "ESP_VehicleSpeed": out.speed_mps * KPH_PER_MPS,
                     "ESP_ActiveDTCs": min(out.active_dtcs, 15),
                     "ESP_TorqueReduction": out.torque_reduction_pct,
                 },

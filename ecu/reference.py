@@ -11,10 +11,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from espsim.dbc.units import GRAVITY
 from espsim.ecu.calibration import Reference as ReferenceCal
 from espsim.ecu.model import Bicycle, discretise
-
-GRAVITY = 9.81
 
 
 def desired_yaw_rate(vx: float, delta: float, wheelbase: float, kus: float) -> float:

@@ -7,12 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from espsim.dbc.units import KPH_PER_MPS
 from espsim.plant.models import BilinearBicycle, Inputs, LinearBicycle, bicycle_matrices
 from espsim.plant.vehicle import Vehicle
 
 
 def kph_to_mps(kph: float) -> float:
-    return kph / 3.6
+    return kph / KPH_PER_MPS
 
 
 def characteristic_speed(vehicle: Vehicle) -> float | None:

@@ -13,6 +13,7 @@ import can
 
 from espsim.dbc import Codec, MessageStatus
 from espsim.dbc.spec import MessageSpec
+from espsim.dbc.units import KPH_PER_MPS
 from espsim.plant.models.state import WHEEL_NAMES
 from espsim.plant.sensors import Sensor
 from espsim.plant.simulation import PlantSimulation
@@ -20,7 +21,6 @@ from espsim.plant.vehicle import SensorError
 
 REQUEST = "ESP_BrakeRequest"
 TRANSMITTED = ("SAS_SteeringAngle", "IMU_YawRateAccel", "WSS_WheelSpeeds", "HCU_BrakePressure")
-KPH_PER_MPS = 3.6
 
 
 class PlantNode:

@@ -21,7 +21,6 @@ from espsim.dbc.paramfile import (
     resolve,
 )
 
-GRAVITY = 9.81
 """m/s²."""
 
 VEHICLE_DIR = Path(__file__).resolve().parent / "vehicles"

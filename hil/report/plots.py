@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from espsim.dbc.units import KPH_PER_MPS
 from espsim.ecu.esp import EspState
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.plant.vehicle import Vehicle
@@ -119,7 +120,9 @@ def plot_run(trace: Trace, truth: TruthTrace | None, title: str, path: Path) -> 
     ax[7].set_title("ESP state")
     line(8, "ESP_Status", "ESP_VehicleSpeed", "estimated (ESP)")
     if truth is not None and len(truth):
-        ax[8].plot(truth.array("t"), truth.array("vx") * 3.6, label="true (plant)", linestyle=":")
+        ax[8].plot(
+            truth.array("t"), truth.array("vx") * KPH_PER_MPS, label="true (plant)", linestyle=":"
+        )
     ax[8].set_title("vehicle speed (km/h)")
     for i, a in enumerate(ax):
         a.grid(True, linestyle=":", alpha=0.7)

@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-GRAVITY = 9.81
+from espsim.dbc.units import GRAVITY
+
 FMVSS126_BOS_DEG = 5.0
 FMVSS126_YAW_RATIO_1S = 0.35
 FMVSS126_YAW_RATIO_175S = 0.20

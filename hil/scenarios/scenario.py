@@ -29,6 +29,7 @@ from espsim.dbc.paramfile import (
     read_toml,
     resolve,
 )
+from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios import evaluation
 from espsim.plant.driver import (
@@ -42,7 +43,6 @@ from espsim.plant.simulation import PlantSimulation
 from espsim.plant.vehicle import Vehicle
 
 SCENARIO_DIR = Path(__file__).resolve().parent
-KPH = 3.6
 
 
 # -- manoeuvre parameters ---------------------------------------------------------------------
@@ -154,7 +154,7 @@ def on_road(
 
 
 def _speed(s: Scenario) -> float:
-    return s.initial_speed_kph / KPH
+    return s.initial_speed_kph / KPH_PER_MPS
 
 
 def _mu(s: Scenario) -> Callable[[float], Any]:
@@ -381,7 +381,10 @@ def reference_amplitude(vehicle: Vehicle, speed_kph: float = 80.0) -> float:
     """
     rate = 13.5
     driver = DriverInput(
-        "slowly increasing steer", speed_kph / KPH, 20.0, lambda t: max(0.0, (t - 0.5) * rate)
+        "slowly increasing steer",
+        speed_kph / KPH_PER_MPS,
+        20.0,
+        lambda t: max(0.0, (t - 0.5) * rate),
     )
     sim = PlantSimulation(vehicle, driver)
     swa: list[float] = []
@@ -392,7 +395,7 @@ def reference_amplitude(vehicle: Vehicle, speed_kph: float = 80.0) -> float:
         ay.append(s.ay)
 
     sim.on_step = record
-    while sim.t < driver.duration_s and (not ay or abs(ay[-1]) < 0.45 * evaluation.GRAVITY):
+    while sim.t < driver.duration_s and (not ay or abs(ay[-1]) < 0.45 * GRAVITY):
         sim.step()
     t = np.arange(len(swa)) * sim.dt
     result = evaluation.reference_amplitude(t, np.array(swa), t, np.array(ay))

@@ -20,9 +20,10 @@ import math
 from math import atan2, cos, hypot, sin
 from typing import NamedTuple
 
+from espsim.dbc.units import GRAVITY
 from espsim.plant.models.state import Inputs, VehicleState, Wheels
 from espsim.plant.models.tires import bilinear_lateral, pacejka_lateral
-from espsim.plant.vehicle import GRAVITY, Vehicle
+from espsim.plant.vehicle import Vehicle
 
 V_EPS = 0.5
 """m/s: the smallest speed slips are divided by."""
