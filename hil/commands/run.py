@@ -6,7 +6,10 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from espsim.hil.report.metrics import RunReport
 
 import can.cli
 
@@ -105,7 +108,8 @@ def build_config(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from espsim.hil.loop.run import metrics, run_lockstep
+    from espsim.hil.loop.run import run_lockstep
+    from espsim.hil.report.metrics import metrics
     from espsim.hil.report.plots import plot_run
 
     cfg = build_config(args)
@@ -158,7 +162,7 @@ def bus_config(args: argparse.Namespace) -> dict[str, Any] | None:
     return {**given, **extra}
 
 
-def print_summary(report: dict[str, Any]) -> None:
+def print_summary(report: RunReport) -> None:
     w = sys.stdout.write
     w(f"scenario   {report['scenario']} ({report['maneuver']}), {report['mode']}\n")
     w(

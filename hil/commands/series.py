@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import sys
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from espsim.hil.scenarios.scenario import Scenario
+    from espsim.hil.scenarios.series import SeriesReport, SeriesRun
 
 
 def add_subparser(subparsers: Any) -> None:
@@ -35,91 +33,25 @@ def add_subparser(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
-def amplitudes(a_ref: float, max_a: float | None = None) -> list[tuple[float, float]]:
-    """(multiple of A, degrees): 1.5 A, 2 A, … up to 6.5 A or 270°, whichever is greater."""
-    top = max_a * a_ref if max_a is not None else max(6.5 * a_ref, 270.0)
-    out = []
-    k = 1.5
-    while k * a_ref <= top + 1e-9:
-        out.append((k, k * a_ref))
-        k += 0.5
-    if max_a is None and out and out[-1][1] < top - 1e-6:
-        out.append((top / a_ref, top))  # the series ends at the limit itself
-    return out
-
-
-def series_scenario(base: Scenario, k: float, direction: str, top_deg: float) -> Scenario:
-    """The sine with dwell at ``k`` × A, first towards ``direction``, at most ``top_deg``.
-    Given as a multiple of A, so the evaluation knows A (the 1.83 m displacement from 5 A)."""
-    params = dataclasses.replace(
-        base.params,
-        amplitude_deg=None,
-        amplitude_a=k,
-        direction=direction,
-        max_amplitude_deg=top_deg,
-    )
-    return dataclasses.replace(base, params=params)
-
-
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from espsim.ecu.calibration import load_calibration
     from espsim.hil.loop.rig import default_calibration
-    from espsim.hil.loop.run import RunConfig, metrics, run_lockstep
-    from espsim.hil.scenarios.scenario import load_scenario, reference_amplitude
+    from espsim.hil.scenarios.series import run_series
     from espsim.plant.vehicle import load_vehicle
 
     vehicle = load_vehicle(args.vehicle)
     if args.mu is not None:
         vehicle = vehicle.with_mu(args.mu)
     calibration = load_calibration(args.calibration or default_calibration(vehicle, args.vehicle))
-    base = load_scenario("sine-with-dwell")
-    a_ref = reference_amplitude(vehicle)
-    steps = amplitudes(a_ref, args.max_a)
-    rows: list[dict[str, Any]] = []
-    jobs = [
-        (k, deg, d, esp) for k, deg in steps for d in ("left", "right") for esp in (False, True)
-    ]
-    top = max(deg for _, deg in steps) if steps else 0.0
-    for k, deg, direction, esp in tqdm(
-        jobs, desc="sine with dwell", unit="run", file=sys.stderr, disable=None
-    ):
-        scenario = series_scenario(base, k, direction, top)
-        cfg = RunConfig(scenario, vehicle, calibration, esp=esp, seed=args.seed)
-        report = metrics(cfg, run_lockstep(cfg))
-        m = report["metrics"]
-        rows.append(
-            {
-                "amplitude_a": k,
-                "amplitude_deg": deg,
-                "direction": direction,
-                "esp": esp,
-                "yaw_rate_ratio_1s": m.get("yaw_rate_ratio_1s"),
-                "yaw_rate_ratio_1_75s": m.get("yaw_rate_ratio_1_75s"),
-                "lateral_displacement_m": m.get("lateral_displacement_m"),
-                "verdict": report["verdict"],
-            }
-        )
-    off_fails = any(r["verdict"] != "pass" for r in rows if not r["esp"])
-    on_passes = all(r["verdict"] == "pass" for r in rows if r["esp"])
-    summary = {
-        "vehicle": vehicle.name,
-        "mu": vehicle.road.mu,
-        "calibration": calibration.name,
-        "reference_amplitude_deg": a_ref,
-        "runs": rows,
-        "esp_off_fails": off_fails,
-        "esp_on_passes": on_passes,
-    }
+    summary = run_series(vehicle, calibration, max_a=args.max_a, seed=args.seed)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         print_table(summary)
-    return 0 if on_passes else 1
+    return 0 if summary["esp_on_passes"] else 1
 
 
-def print_table(summary: dict[str, Any]) -> None:
+def print_table(summary: SeriesReport) -> None:
     print(
         f"{summary['vehicle']}, mu {summary['mu']:g}, calibration {summary['calibration']}, "
         f"A = {summary['reference_amplitude_deg']:.1f} deg"
@@ -137,14 +69,13 @@ def print_table(summary: dict[str, Any]) -> None:
     runs = summary["runs"]
     for off, on in zip(runs[0::2], runs[1::2], strict=True):
 
-        def cell(r: dict[str, Any]) -> str:
-            def num(key: str, width: int) -> str:  # null in the JSON: infinite or not measured
-                v = r[key]
+        def cell(r: SeriesRun) -> str:
+            def num(v: float | None, width: int) -> str:  # null: infinite or not measured
                 return f"{v:{width}.2f}" if v is not None else f"{'-':>{width}}"
 
             return (
-                f"{num('yaw_rate_ratio_1s', 6)} / {num('yaw_rate_ratio_1_75s', 5)}, "
-                f"{num('lateral_displacement_m', 4)} m"
+                f"{num(r['yaw_rate_ratio_1s'], 6)} / {num(r['yaw_rate_ratio_1_75s'], 5)}, "
+                f"{num(r['lateral_displacement_m'], 4)} m"
             )
 
         amp = f"{off['amplitude_a']:.1f} A {off['amplitude_deg']:5.1f}°"

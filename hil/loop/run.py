@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -95,51 +94,3 @@ def run_lockstep(cfg: RunConfig) -> RunResult:
     )
     result.evaluation = cfg.scenario.evaluate(rig.trace, rig.truth, cfg.vehicle)
     return result
-
-
-def metrics(cfg: RunConfig, result: RunResult) -> dict[str, Any]:
-    """The JSON metrics of a run."""
-    counts = result.trace.counts()
-    sent: dict[str, int] = dict(result.plant.get("sent", {}))
-    if result.ecu:
-        sent.update(result.ecu.get("sent", {}))
-    frames = {
-        name: {"sent": sent.get(name, 0), **counts.get(name, {"received": 0, "lost": 0})}
-        for name in sorted(set(sent) | {n for n, c in counts.items() if c["received"]})
-    }
-    for entry in frames.values():
-        entry["missing"] = max(0, entry["sent"] - entry["received"])
-    ecu = result.ecu or {}
-    evaluation = dict(result.evaluation)
-    verdict = evaluation.pop("verdict", None)
-    return {
-        "scenario": cfg.scenario.name,
-        "maneuver": cfg.scenario.maneuver,
-        "mode": result.mode,
-        "vehicle": cfg.vehicle.name,
-        "mu": cfg.vehicle.road.mu if cfg.scenario.mu is None else cfg.scenario.mu,
-        "calibration": cfg.calibration.name,
-        "esp": cfg.esp,
-        "seed": cfg.seed,
-        "metrics": _finite(evaluation),
-        "verdict": verdict,
-        "frames": frames,
-        "ecu": {
-            "deadline_overruns": ecu.get("deadline_overruns"),
-            "cycle_ms": ecu.get("cycle_ms"),
-            "dtcs": ecu.get("dtcs", []),
-            "fault": ecu.get("fault"),
-        },
-        "hcu_releases": result.plant.get("hcu_releases", []),
-        "bus": result.bus,
-        "wall_time_s": result.wall_s,
-        "simulated_time_s": result.simulated_s,
-        "real_time_factor": result.simulated_s / result.wall_s if result.wall_s > 0 else None,
-    }
-
-
-def _finite(values: dict[str, Any]) -> dict[str, Any]:
-    """JSON has no inf/NaN: they become null."""
-    return {
-        k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in values.items()
-    }

@@ -11,7 +11,8 @@ import pytest
 
 from espsim.dbc.errors import ParameterError
 from espsim.ecu.calibration import load_calibration
-from espsim.hil.loop.run import RunConfig, metrics, run_lockstep
+from espsim.hil.loop.run import RunConfig, run_lockstep
+from espsim.hil.report.metrics import metrics
 from espsim.hil.scenarios.evaluation import fmvss126, reference_amplitude, step_response
 from espsim.hil.scenarios.scenario import SCENARIO_DIR, available_scenarios, load_scenario
 from espsim.plant.driver import SineWithDwell
@@ -129,7 +130,7 @@ def test_a_user_scenario_file_with_a_road_friction(tmp_path: Path) -> None:
 
 
 def test_series_amplitudes_follow_fmvss126() -> None:
-    from espsim.hil.commands.series import amplitudes
+    from espsim.hil.scenarios.series import amplitudes
 
     small = amplitudes(20.0)  # 6.5 A = 130° < 270°: on to 270°
     assert small[0] == (1.5, 30.0)
@@ -158,7 +159,7 @@ def test_other_cut_short_scenarios_say_why() -> None:
 
 
 def test_series_runs_know_a_so_the_displacement_is_required_from_5_a() -> None:
-    from espsim.hil.commands.series import series_scenario
+    from espsim.hil.scenarios.series import series_scenario
 
     base = load_scenario("sine-with-dwell")
     a_ref = base.amplitude_deg(SEDAN)[1]

@@ -15,7 +15,8 @@ import tempfile
 from pathlib import Path
 
 from espsim.ecu.calibration import load_calibration
-from espsim.hil.loop.run import RunConfig, metrics, run_lockstep
+from espsim.hil.loop.run import RunConfig, run_lockstep
+from espsim.hil.report.metrics import metrics
 from espsim.hil.report.trace import TRUTH_FIELDS
 from espsim.hil.scenarios.scenario import load_scenario
 from espsim.plant.vehicle import load_vehicle
