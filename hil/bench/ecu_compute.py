@@ -66,7 +66,7 @@ def run_once(kind: EstimatorKind, seconds: float = 6.0) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from espsim.hil.bench.benchmarks import stats
+    from espsim.hil.bench.stats import stats
 
     parser = argparse.ArgumentParser(
         prog="python -m espsim.hil.bench.ecu_compute", description=__doc__

@@ -5,17 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
-TARGETS = {
-    "lockstep real-time factor (sine with dwell, one core)": ">= 50x",
-    "ECU 10 ms task compute, p99": "<= 1 ms",
-    "reaction latency over the bus server, p99": "<= 2 ms",
-    "periodic transmit jitter, p99": "<= 1 ms",
-    "frame loss at 4 500 frames/s": "0",
-    "bus server, 2 clients, 8-byte frames": ">= 100 000 frames/s",
-}
+if TYPE_CHECKING:
+    from espsim.hil.bench.report import BenchReport
+    from espsim.hil.bench.stats import Stats
 
 
 def add_subparser(subparsers: Any) -> None:
@@ -33,27 +27,12 @@ def add_subparser(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from espsim.hil.bench import benchmarks as bench
+    from espsim.hil.bench.suite import run_benchmarks
 
-    quick = args.quick
-    steps: list[tuple[str, Callable[[], Any]]] = [
-        ("lockstep", lambda: bench.lockstep(2 if quick else 5)),
-        ("processes", lambda: bench.processes(3.0 if quick else 10.0, 1 if quick else 3)),
-        (
-            "bus_server",
-            lambda: bench.bus_server(
-                20_000 if quick else 100_000, [1000.0, 4500.0, 10_000.0, 50_000.0]
-            ),
-        ),
-        ("loss_at_4500_fps", lambda: bench.loss_at_capacity(5.0 if quick else 60.0)),
-    ]
-    from espsim.dbc.pure_python import build_info
-
-    report: dict[str, Any] = {"quick": quick, "build": build_info()}
-    for name, step in steps:
+    def progress(name: str) -> None:
         print(f"espsim bench: {name} ...", file=sys.stderr, flush=True)
-        report[name] = step()
-    report["targets"] = summary(report)
+
+    report = run_benchmarks(args.quick, progress)
     if args.json:
         print(json.dumps(report, indent=2, default=str))
     else:
@@ -61,36 +40,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def summary(r: dict[str, Any]) -> list[dict[str, Any]]:
-    lock, proc, srv = r["lockstep"], r["processes"], r["bus_server"]
-    fastest = [
-        x["frames_per_s"]
-        for x in srv["bus_server_2_clients"]
-        if x["offered_frames_per_s"] == "as fast as possible"
-    ]
-    rows: list[tuple[Any, str, Callable[[Any], bool], str]] = [
-        (lock["real_time_factor_inproc"]["median"], ">= 50", lambda v: v >= 50, "x"),
-        (lock["ecu_cycle_ms"]["p99"], "<= 1", lambda v: v <= 1.0, "ms"),
-        (proc.get("reaction_latency_ms", {}).get("p99"), "<= 2", lambda v: v <= 2.0, "ms"),
-        (proc.get("transmit_jitter_p99_worst_ms"), "<= 1", lambda v: v <= 1.0, "ms"),
-        (r["loss_at_4500_fps"]["lost"], "0", lambda v: v == 0, "frames"),
-        (fastest[0] if fastest else None, ">= 100000", lambda v: v >= 100_000, "frames/s"),
-    ]
-    out = []
-    for (value, target, ok, unit), name in zip(rows, TARGETS, strict=True):
-        out.append(
-            {
-                "figure": name,
-                "measured": value,
-                "unit": unit,
-                "target": target,
-                "met": None if value is None else bool(ok(value)),
-            }
-        )
-    return out
-
-
-def print_table(r: dict[str, Any]) -> None:
+def print_table(r: BenchReport) -> None:
+    """The targets' table, then the figures behind them."""
     build = r["build"]
     print(
         f"build: {build['compiled_modules_installed']} modules compiled with mypyc"
@@ -110,7 +61,7 @@ def print_table(r: dict[str, Any]) -> None:
     print(
         "lockstep real-time factor (median / p99 of runs): "
         + ", ".join(
-            f"{k.removeprefix('real_time_factor_')} {v['median']:.1f}x"
+            f"{k.removeprefix('real_time_factor_')} {cast('Stats', v)['median']:.1f}x"
             for k, v in lock.items()
             if k.startswith("real_time_factor_")
         )
@@ -142,10 +93,10 @@ def print_table(r: dict[str, Any]) -> None:
             if fps
             else f"bus server, offered {x['offered_frames_per_s']}: {x}"
         )
-    v = r["bus_server"]["python_can_virtual_baseline"]
+    base = r["bus_server"]["python_can_virtual_baseline"]
     print(
-        f"python-can virtual bus (in-process baseline): {v['frames_per_s']:,.0f} frames/s, "
-        f"latency median {v['latency_ms_median']:.3f} ms, p99 {v['latency_ms_p99']:.3f} ms"
+        f"python-can virtual bus (in-process baseline): {base['frames_per_s']:,.0f} frames/s, "
+        f"latency median {base['latency_ms_median']:.3f} ms, p99 {base['latency_ms_p99']:.3f} ms"
     )
     p = r["processes"]
     if "error" in p:

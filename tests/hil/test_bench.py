@@ -10,8 +10,9 @@ from typing import Any
 
 import pytest
 
-from espsim.hil.bench.benchmarks import stats
-from espsim.hil.commands.bench import TARGETS, print_table, summary
+from espsim.hil.bench.stats import stats
+from espsim.hil.bench.targets import TARGETS, summary
+from espsim.hil.commands.bench import print_table
 
 REPORT = Path(__file__).parent / "data" / "bench_report.json"
 

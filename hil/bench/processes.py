@@ -1,0 +1,114 @@
+"""Real-time benchmark over the bus server with separate processes: repeated ``espsim run``s,
+their reaction latency, transmit jitter and frame loss from the recorded bus logs (bus-server
+timestamps)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any, TypedDict, final
+
+import numpy as np
+
+from espsim.dbc import Codec
+from espsim.hil.bench.report import ProcessesError, ProcessesReport
+from espsim.hil.bench.stats import stats
+from espsim.hil.loop.processes import ESPSIM_COMMAND
+
+ESPSIM = ESPSIM_COMMAND
+
+
+@final
+class ProcessRun(TypedDict):
+    """One ``espsim run``: sensor-to-brake-request latencies (s), each message's deviations from
+    its DBC cycle (s), frames lost per message and the run's JSON report."""
+
+    latencies: list[float]
+    deviations: dict[str, list[float]]
+    lost: dict[str, int]
+    report: Any  # ``espsim run --json``, parsed
+
+
+def processes(seconds: float, repeats: int = 1) -> ProcessesReport | ProcessesError:
+    """``repeats`` runs of ``espsim run`` in real time; latency, jitter and loss from their
+    recorded bus logs (bus-server timestamps), pooled over the runs and per run."""
+    runs: list[ProcessRun] = []
+    for _ in range(repeats):
+        run = _process_run(seconds)
+        if "error" in run:
+            return run
+        runs.append(run)
+    latencies = [x for r in runs for x in r["latencies"]]
+    jitter = {}
+    for name in runs[0]["deviations"]:
+        pooled = [x for r in runs for x in r["deviations"][name]]
+        jitter[name] = stats(pooled, 1000.0)
+    worst_per_run = [
+        max(stats(d, 1000.0)["p99"] or 0.0 for d in r["deviations"].values()) for r in runs
+    ]
+    lost: dict[str, int] = {}
+    for r in runs:
+        for name, n in r["lost"].items():
+            lost[name] = lost.get(name, 0) + n
+    return {
+        "runs": repeats,
+        "seconds_per_run": seconds,
+        "reaction_latency_ms": stats(latencies, 1000.0),
+        "reaction_latency_p99_per_run_ms": [stats(r["latencies"], 1000.0)["p99"] for r in runs],
+        "transmit_jitter_ms": jitter,
+        "transmit_jitter_p99_worst_ms": max(
+            (j["p99"] for j in jitter.values() if j["p99"] is not None), default=None
+        ),
+        "transmit_jitter_p99_worst_per_run_ms": worst_per_run,
+        "frames_lost": lost,
+        "ecu_cycle_ms": [r["report"]["ecu"]["cycle_ms"] for r in runs],
+        "deadline_overruns": sum(r["report"]["ecu"]["deadline_overruns"] or 0 for r in runs),
+        "real_time_factor": [r["report"]["real_time_factor"] for r in runs],
+    }
+
+
+def _process_run(seconds: float) -> ProcessRun | ProcessesError:
+    """One ``espsim run``: sensor-to-brake-request latencies (s), per-message deviations from
+    the DBC cycle (s), frames lost, and its JSON report."""
+    from espsim.hil.report.trace import Trace
+
+    out_dir = Path(_tmpdir()) / "run"
+    result = subprocess.run(
+        [*ESPSIM, "run", "--duration", str(seconds), "--out", str(out_dir), "--json", "--no-plot"],
+        capture_output=True,
+        text=True,
+        timeout=seconds + 120,
+        check=False,
+    )
+    if result.returncode != 0:
+        return {"error": result.stderr.strip().splitlines()[-1:]}
+    report = json.loads(result.stdout)
+    import can
+
+    codec = Codec()
+    trace = Trace(codec)
+    with can.LogReader(report["log"]) as reader:
+        trace.extend(reader)
+    deviations = {}
+    for spec in codec.network.messages:
+        t = trace.times(spec.name)
+        if t.size > 2 and spec.cycle_time_s:
+            deviations[spec.name] = np.abs(np.diff(t) - spec.cycle_time_s).tolist()
+    imu = trace.times("IMU_YawRateAccel")
+    brake = trace.times("ESP_BrakeRequest")
+    before = np.searchsorted(imu, brake) - 1  # the IMU frame each brake request followed
+    after_one = before >= 0
+    latencies = (brake[after_one] - imu[before[after_one]]).tolist()
+    lost = {k: v["lost"] + v["missing"] for k, v in report["frames"].items()}
+    return {"latencies": latencies, "deviations": deviations, "lost": lost, "report": report}
+
+
+_TMP: list[tempfile.TemporaryDirectory[str]] = []
+
+
+def _tmpdir() -> str:
+    tmp = tempfile.TemporaryDirectory(prefix="espsim-bench-")
+    _TMP.append(tmp)
+    return tmp.name
