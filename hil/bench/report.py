@@ -43,6 +43,21 @@ class LockstepReport(_LockstepFigures, CompiledComparison):
     per simulated second spent in plant, ECU, codec and bus (s/s)."""
 
 
+class TimerFloor(TypedDict):
+    """How late a bare sleep of ``sleep_ms`` woke up during the runs (ms)."""
+
+    sleep_ms: float
+    lateness_ms: Stats
+    lateness_p99_per_run_ms: list[float | None]
+
+
+class _FloorFigures(TypedDict, total=False):
+    """The timer floor beside the runs (missing in reports recorded before it was measured)."""
+
+    timer_floor: TimerFloor
+    transmit_jitter_p99_above_floor_ms: dict[str, float | None]
+
+
 class _RunFigures(TypedDict):
     runs: int
     seconds_per_run: float
@@ -58,8 +73,9 @@ class _RunFigures(TypedDict):
 
 
 @final
-class ProcessesReport(_RunFigures):
-    """``espsim run`` in real time over the bus server, pooled over the runs and per run."""
+class ProcessesReport(_RunFigures, _FloorFigures):
+    """``espsim run`` in real time over the bus server, pooled over the runs and per run; the
+    timer floor during the runs and each message's jitter p99 above the floor's p99."""
 
 
 @final

@@ -110,5 +110,25 @@ def print_table(r: BenchReport) -> None:
         + ", ".join(f"{x:.2f}" for x in p["transmit_jitter_p99_worst_per_run_ms"])
         + f" ms; frames lost {sum(p['frames_lost'].values())}"
     )
+    floor = p.get("timer_floor")
+    if floor is not None:
+        lateness = floor["lateness_ms"]
+        print(
+            f"timer floor, a bare {floor['sleep_ms']:g} ms sleep loop in a process of its own "
+            f"during the runs: lateness median {_ms(lateness['median'])} ms, p99 "
+            f"{_ms(lateness['p99'])} ms (p99 per run "
+            + ", ".join(_ms(x, 2) for x in floor["lateness_p99_per_run_ms"])
+            + " ms)"
+        )
+    above = p.get("transmit_jitter_p99_above_floor_ms", {})
     for name, j in p["transmit_jitter_ms"].items():
-        print(f"  {name:<20} jitter median {j['median']:.3f} ms, p99 {j['p99']:.3f} ms")
+        beside = above.get(name)
+        print(
+            f"  {name:<20} jitter median {j['median']:.3f} ms, p99 {j['p99']:.3f} ms"
+            + ("" if beside is None else f", {beside:+.3f} ms against the floor's p99")
+        )
+
+
+def _ms(value: float | None, digits: int = 3) -> str:
+    """``value`` with ``digits`` decimals, or "-" when it was not measured."""
+    return "-" if value is None else f"{value:.{digits}f}"
