@@ -16,11 +16,9 @@ from typing import Any
 
 from espsim.dbc import Codec
 from espsim.ecu.calibration import Calibration, EstimatorKind, load_calibration
-from espsim.ecu.node import EcuNode
 from espsim.hil.loop.lockstep import LockstepRunner, virtual_buses
+from espsim.hil.loop.rig import build_ecu, build_plant
 from espsim.plant.driver import DriverInput, SineWithDwell
-from espsim.plant.node import PlantNode
-from espsim.plant.simulation import PlantSimulation
 from espsim.plant.vehicle import load_vehicle
 
 
@@ -42,9 +40,11 @@ def run_once(kind: EstimatorKind, seconds: float = 6.0) -> dict[str, Any]:
     codec = Codec()
     driver = DriverInput("swd", 22.0, seconds, SineWithDwell(180.0))
     with virtual_buses(2) as (plant_bus, ecu_bus):
-        sim = PlantSimulation(load_vehicle("article"), driver)
-        plant = PlantNode(plant_bus, codec, sim, seed=1)
-        ecu = EcuNode(ecu_bus, codec, cal)
+        plant_side = build_plant(
+            load_vehicle("article"), driver, plant_bus, codec, seed=1, truth=False
+        )
+        sim, plant = plant_side.sim, plant_side.node
+        ecu = build_ecu(cal, ecu_bus, codec)
         errors: list[float] = []
         betas: list[float] = []
 
