@@ -1,208 +1,313 @@
-"""Time-scheduled fault injection on the way between the plant and the ECU.
+"""The fault vocabulary: one immutable dataclass per kind of fault, in a registry by name.
 
-A :class:`FaultInjector` is a :class:`~espsim.hil.bus.gateway.Gateway` rule. Each fault acts on one
-message (or one signal of it, or one sending node) from ``start_s`` for ``duration_s`` seconds
-or ``count`` frames, and is undone afterwards. The vocabulary follows CANoe's interaction layer
-where it fits: ``value`` (stuck at), ``freeze`` (stuck at the last value), ``offset``, ``gain``,
-``random`` (noise); for the counter, ``continue`` (a correct counter) or ``freeze`` (the last
-valid counter repeated).
+Each fault acts on one message (or one signal of it, or one sending node) from ``start_s`` for
+``duration_s`` seconds or ``count`` frames (neither: until the end), and is undone afterwards.
+The names follow CANoe's interaction layer where it fits: ``value`` (stuck at), ``freeze``
+(stuck at the last value), ``offset``, ``gain``, ``random`` (noise); for the counter of a frame
+whose signal is rewritten, ``continue`` (a correct counter) or ``freeze`` (the last valid
+counter repeated). :data:`FAULTS` maps each kind's name to its class, as python-can's
+``BACKENDS`` maps interface names; :class:`~espsim.hil.testing.injector.FaultInjector` applies
+them (importable from here too). This module imports neither python-can nor cantools.
 """
 
 from __future__ import annotations
 
-import functools
-import random
-from dataclasses import dataclass, field
-from typing import Any, cast
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
-import can
+from espsim.dbc.errors import EspsimError
 
-from espsim.dbc import Codec
-from espsim.dbc.e2e import COUNTER_BYTE, COUNTER_MASK
-from espsim.dbc.raw import frame, with_bit_flipped, with_crc_corrupted
-from espsim.hil.bus.gateway import apply_rules
+if TYPE_CHECKING:
+    from espsim.hil.testing.injector import FaultInjector
+
+__all__ = [
+    "FAULTS",
+    "Babble",
+    "BitFlip",
+    "BusOff",
+    "CorruptCrc",
+    "CounterPolicy",
+    "Delay",
+    "Drop",
+    "Fault",
+    "FaultError",
+    "FaultInjector",
+    "Freeze",
+    "FreezeCounter",
+    "Gain",
+    "MessageFault",
+    "Noise",
+    "Offset",
+    "SignalFault",
+    "StuckAt",
+    "make_fault",
+]
+
+CounterPolicy = Literal["continue", "freeze"]
+"""The alive counter of a frame whose signal a fault rewrites: ``continue`` (the sender's
+counter) or ``freeze`` (the counter of the first faulted frame, repeated)."""
 
 
-@dataclass
+class FaultError(EspsimError, ValueError):
+    """A fault with an impossible parameter; the message names the fault and the value."""
+
+
+@dataclass(frozen=True, kw_only=True)
 class Fault:
-    """One scheduled fault. ``apply`` gets the frame and the time; returns the frame to
-    forward, None to drop it, or a (frame, delay_s) pair to hold it back."""
+    """When a fault acts: from ``start_s`` (s of the SIL's clock) for ``duration_s`` (s) or
+    ``count`` frames; neither: until the end of the run."""
 
-    kind: str
-    message: str | None
+    kind: ClassVar[str] = ""
     start_s: float
     duration_s: float | None = None
     count: int | None = None
-    signal: str | None = None
-    params: dict[str, Any] = field(default_factory=dict)
-    hits: int = 0
-    frame_ids: frozenset[int] = frozenset()
 
-    def active(self, now: float) -> bool:
+    def __post_init__(self) -> None:
+        self._number("start_s", self.start_s)
+        if self.duration_s is not None and not (_is_real(self.duration_s) and self.duration_s > 0):
+            self._bad("duration_s", self.duration_s, "must be > 0 s")
+        if self.count is not None and not (_is_int(self.count) and self.count >= 1):
+            self._bad("count", self.count, "must be a whole number >= 1")
+
+    def active(self, now: float, hits: int) -> bool:
+        """Whether the fault acts at ``now`` (s), having hit ``hits`` frames so far."""
         if now < self.start_s:
             return False
         if self.duration_s is not None and now >= self.start_s + self.duration_s:
             return False
-        return not (self.count is not None and self.hits >= self.count)
+        return not (self.count is not None and hits >= self.count)
+
+    # -- checks for the subclasses -------------------------------------------------------
+    def _bad(self, name: str, value: object, problem: str) -> None:
+        raise FaultError(f"{self.kind} fault: {name} {problem}, got {value!r}")
+
+    def _number(self, name: str, value: object, *, at_least: float | None = None) -> None:
+        if not _is_number(value):
+            self._bad(name, value, "must be a finite number")
+        if at_least is not None and value < at_least:  # type: ignore[operator]
+            self._bad(name, value, f"must be >= {at_least:g}")
+
+    def _text(self, name: str, value: object) -> None:
+        if not isinstance(value, str) or not value:
+            self._bad(name, value, "must be a name")
 
 
-class FaultInjector:
-    """Holds the scheduled faults; call it like a gateway rule."""
-
-    def __init__(self, codec: Codec, seed: int = 0) -> None:
-        self.codec = codec
-        self.faults: list[Fault] = []
-        self._rules: list[functools.partial[Any]] = []
-        """One gateway rule per fault, made when it is added (not per frame)."""
-        self._tx = codec.transmitter()
-        self._rng = random.Random(seed)
-        self._frozen: dict[int, dict[str, Any]] = {}
-
-    # -- scheduling ----------------------------------------------------------------------
-    def add(self, fault: Fault) -> Fault:
-        if fault.kind not in KINDS:
-            raise ValueError(f"unknown fault {fault.kind!r}; kinds: {', '.join(KINDS)}")
-        if fault.message is not None:
-            spec = self.codec.network.message(fault.message)
-            if fault.signal is not None:
-                spec.signal(fault.signal)  # a clear error for a signal the message lacks
-            fault.frame_ids = frozenset({spec.frame_id})
-        elif fault.kind == "bus_off":
-            fault.frame_ids = self.node_frame_ids(str(fault.params["node"]))
-        if fault.duration_s is not None and not fault.duration_s > 0:
-            raise ValueError(f"duration must be > 0 s, got {fault.duration_s!r}")
-        if fault.count is not None and fault.count < 1:
-            raise ValueError(f"count must be >= 1, got {fault.count!r}")
-        self.faults.append(fault)
-        self._rules.append(functools.partial(self._fault_rule, fault))
-        return fault
-
-    def node_frame_ids(self, node: str) -> frozenset[int]:
-        """Every frame ID the DBC says ``node`` sends."""
-        ids = frozenset(s.frame_id for s in self.codec.network.messages if node in s.senders)
-        if not ids:
-            nodes = sorted({n for s in self.codec.network.messages for n in s.senders})
-            raise ValueError(f"no messages are sent by node {node!r}; senders: {nodes}")
-        return ids
-
-    # -- the rule ------------------------------------------------------------------------
-    def __call__(self, msg: can.Message, now: float) -> can.Message | tuple[Any, float] | None:
-        out, delay = apply_rules(self._rules, msg, now)
-        if out is not None and delay > 0:
-            return out, delay
-        return out
-
-    def _fault_rule(
-        self, fault: Fault, msg: can.Message, now: float
-    ) -> can.Message | tuple[can.Message, float] | None:
-        """One fault as a gateway rule: frames it does not touch pass unchanged."""
-        if not fault.active(now):
-            return msg
-        if fault.kind == "babble":
-            if msg.arbitration_id > fault.params["frame_id"]:
-                fault.hits += 1
-                return None  # lost arbitration for as long as the babbler floods
-            return msg
-        if msg.arbitration_id not in fault.frame_ids:
-            return msg
-        fault.hits += 1
-        return self._apply(fault, msg, now)
-
-    def tick(self, now: float, dt: float) -> list[can.Message]:
-        """Frames active faults create by themselves this tick (a babbling node)."""
-        frames: list[can.Message] = []
-        for fault in self.faults:
-            if fault.kind == "babble" and fault.active(now):
-                rate = fault.params["rate_hz"]
-                owed = fault.params.get("owed", 0.0) + rate * dt
-                n = int(owed)
-                fault.params["owed"] = owed - n
-                payload = fault.params["data"]
-                frames.extend(frame(fault.params["frame_id"], payload, now) for _ in range(n))
-        return frames
-
-    def _apply(
-        self, fault: Fault, msg: can.Message, now: float
-    ) -> can.Message | tuple[can.Message, float] | None:
-        kind = fault.kind
-        if kind in ("drop", "bus_off"):
-            return None
-        if kind == "delay":
-            return msg, float(fault.params["delay_s"])
-        if kind == "corrupt_crc":
-            return with_crc_corrupted(msg)
-        if kind == "bit_flip":
-            return with_bit_flipped(msg, int(fault.params["bit"]))
-        if kind == "freeze_counter":
-            counter = fault.params.setdefault("counter", msg.data[COUNTER_BYTE] & COUNTER_MASK)
-            return self._reencode(msg, {}, counter)
-        return self._signal_fault(fault, msg, now)
-
-    def _decoded(self, msg: can.Message) -> dict[str, float]:
-        spec = self.codec.network.by_frame_id(msg.arbitration_id)
-        assert spec is not None
-        decoded = cast(
-            "dict[str, float]", spec.cantools_message.decode(bytes(msg.data), decode_choices=False)
-        )
-        return {name: float(value) for name, value in decoded.items()}
-
-    def _signal_fault(self, fault: Fault, msg: can.Message, now: float) -> can.Message:
-        assert fault.signal is not None
-        values = self._decoded(msg)
-        old = values[fault.signal]
-        p = fault.params
-        if fault.kind == "value":
-            new = float(p["value"])
-        elif fault.kind == "freeze":
-            new = float(p.setdefault("held", old))
-        elif fault.kind == "offset":
-            new = old + float(p["offset"])
-        elif fault.kind == "gain":
-            new = old * float(p["gain"])
-        elif fault.kind == "random":
-            new = old + self._rng.gauss(0.0, float(p["std"]))
-        else:  # pragma: no cover - add() only accepts known kinds
-            raise ValueError(f"unknown fault kind {fault.kind!r}")
-        counter = None
-        if p.get("counter", "continue") == "freeze":
-            counter = p.setdefault("frozen_counter", msg.data[COUNTER_BYTE] & COUNTER_MASK)
-        return self._reencode(msg, {fault.signal: new}, counter, values)
-
-    def _reencode(
-        self,
-        msg: can.Message,
-        changes: dict[str, float],
-        counter: int | None,
-        values: dict[str, float] | None = None,
-    ) -> can.Message:
-        """The frame with ``changes``, the original (or a frozen) counter and a valid CRC;
-        ``values`` are the frame's decoded values when the caller has them already."""
-        spec = self.codec.network.by_frame_id(msg.arbitration_id)
-        assert spec is not None
-        if values is None:
-            values = self._decoded(msg)
-        for name, value in changes.items():  # what the signal's bits can carry, no more
-            sig = spec.signal(name)
-            low, high = sorted((sig.to_physical(sig.raw_min), sig.to_physical(sig.raw_max)))
-            values[name] = min(max(value, low), high)
-        payload = {s.name: values[s.name] for s in spec.signals}
-        own = msg.data[COUNTER_BYTE] & COUNTER_MASK if counter is None else counter
-        out = self._tx.encode_raw(spec.name, payload, counter=own, timestamp=msg.timestamp)
-        out.channel = msg.channel
-        return out
+def _is_real(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-KINDS = (
-    "drop",
-    "delay",
-    "freeze_counter",
-    "corrupt_crc",
-    "bit_flip",
-    "value",
-    "freeze",
-    "offset",
-    "gain",
-    "random",
-    "babble",
-    "bus_off",
-)
+def _is_number(value: object) -> bool:
+    return _is_real(value) and math.isfinite(value)  # type: ignore[arg-type]
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+# -- faults on one message ---------------------------------------------------------------
+@dataclass(frozen=True, kw_only=True)
+class MessageFault(Fault):
+    """A fault on every frame of one DBC message (by name)."""
+
+    message: str
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._text("message", self.message)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Drop(MessageFault):
+    """The message stops arriving (a timeout)."""
+
+    kind: ClassVar[str] = "drop"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Delay(MessageFault):
+    """Every frame arrives ``delay_s`` (s, >= 0) later."""
+
+    kind: ClassVar[str] = "delay"
+    delay_s: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._number("delay_s", self.delay_s, at_least=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FreezeCounter(MessageFault):
+    """The alive counter stays at its value in the first faulted frame (CANoe: last valid
+    counter); the CRC is recomputed, so the frames are judged repeated."""
+
+    kind: ClassVar[str] = "freeze_counter"
+
+
+@dataclass(frozen=True, kw_only=True)
+class CorruptCrc(MessageFault):
+    """The E2E CRC byte inverted: always a wrong CRC."""
+
+    kind: ClassVar[str] = "corrupt_crc"
+
+
+@dataclass(frozen=True, kw_only=True)
+class BitFlip(MessageFault):
+    """Payload bit ``bit`` inverted on the wire (bit 0 = LSB of byte 0; the CRC no longer
+    matches). The injector checks it against the message's length."""
+
+    kind: ClassVar[str] = "bit_flip"
+    bit: int
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (_is_int(self.bit) and self.bit >= 0):
+            self._bad("bit", self.bit, "must be a payload bit number >= 0")
+
+
+# -- faults on one signal: the frame re-encoded with a correct CRC -----------------------
+@dataclass(frozen=True, kw_only=True)
+class SignalFault(MessageFault):
+    """A fault that rewrites one signal (physical value, clamped to what its bits carry) and
+    re-encodes the frame with a valid CRC; ``counter``: see :data:`CounterPolicy`."""
+
+    signal: str
+    counter: CounterPolicy = "continue"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._text("signal", self.signal)
+        if self.counter not in ("continue", "freeze"):
+            self._bad("counter", self.counter, "must be 'continue' or 'freeze'")
+
+
+@dataclass(frozen=True, kw_only=True)
+class StuckAt(SignalFault):
+    """The signal stuck at ``value`` (the signal's unit)."""
+
+    kind: ClassVar[str] = "value"
+    value: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._number("value", self.value)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Freeze(SignalFault):
+    """The signal stuck at its value in the first faulted frame."""
+
+    kind: ClassVar[str] = "freeze"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Offset(SignalFault):
+    """``offset`` (the signal's unit) added to the signal."""
+
+    kind: ClassVar[str] = "offset"
+    offset: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._number("offset", self.offset)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Gain(SignalFault):
+    """The signal multiplied by ``gain`` (dimensionless)."""
+
+    kind: ClassVar[str] = "gain"
+    gain: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._number("gain", self.gain)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Noise(SignalFault):
+    """Gaussian noise of standard deviation ``std`` (the signal's unit, >= 0) added; seeded by
+    the injector's seed."""
+
+    kind: ClassVar[str] = "random"
+    std: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._number("std", self.std, at_least=0.0)
+
+
+# -- faults of a node ---------------------------------------------------------------------
+@dataclass(frozen=True, kw_only=True)
+class Babble(Fault):
+    """A babbling node floods ``frame_id`` with ``data`` at ``rate_hz`` (frames/s; 4500 is a
+    full 500 kbit/s bus): every frame with a higher identifier loses arbitration while it
+    lasts (``count`` counts those lost frames)."""
+
+    kind: ClassVar[str] = "babble"
+    frame_id: int = 0x000
+    rate_hz: float = 4500.0
+    data: bytes = bytes(8)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (_is_int(self.frame_id) and 0 <= self.frame_id <= 0x1FFFFFFF):
+            self._bad("frame_id", self.frame_id, "must be a CAN identifier (0 to 0x1FFFFFFF)")
+        self._number("rate_hz", self.rate_hz, at_least=0.0)
+        if not isinstance(self.data, (bytes, bytearray)) or len(self.data) > 8:
+            self._bad("data", self.data, "must be at most 8 bytes")
+        object.__setattr__(self, "data", bytes(self.data))  # frozen: not a mutable bytearray
+
+
+@dataclass(frozen=True, kw_only=True)
+class BusOff(Fault):
+    """A node (a DBC sender: SAS, IMU, WSS, HCU, ESP) goes bus-off: none of its frames
+    arrive. The injector checks that the DBC has the node."""
+
+    kind: ClassVar[str] = "bus_off"
+    node: str
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._text("node", self.node)
+
+
+FAULTS: dict[str, type[Fault]] = {
+    cls.kind: cls
+    for cls in (
+        Drop,
+        Delay,
+        FreezeCounter,
+        CorruptCrc,
+        BitFlip,
+        StuckAt,
+        Freeze,
+        Offset,
+        Gain,
+        Noise,
+        Babble,
+        BusOff,
+    )
+}
+"""Every kind of fault by name (``fault.kind``) -> its class."""
+
+
+def make_fault(kind: str, **fields: Any) -> Fault:
+    """The fault named ``kind`` (a key of :data:`FAULTS`) with ``fields``, e.g.
+    ``make_fault("offset", message="IMU_YawRateAccel", signal="IMU_YawRate", offset=20.0,
+    start_s=1.0)``."""
+    cls = FAULTS.get(kind)
+    if cls is None:
+        raise FaultError(f"unknown fault {kind!r}; kinds: {', '.join(FAULTS)}")
+    try:
+        return cls(**fields)
+    except TypeError as exc:  # a missing or unknown field
+        raise FaultError(f"{kind} fault: {exc}") from None
+
+
+def __getattr__(name: str) -> Any:
+    if name == "FaultInjector":  # where it lived before; it imports python-can
+        from espsim.hil.testing.injector import FaultInjector
+
+        return FaultInjector
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -25,11 +25,11 @@ import pytest
 
 from espsim.dbc.e2e import COUNTER_MODULO
 from espsim.hil.loop.procfs import child_processes
+from espsim.hil.testing.fault_schedule import Faults
 
 if TYPE_CHECKING:  # the plugin loads with every pytest run: the SIL only when a test asks
     import can
 
-    from espsim.hil.testing.faults import Fault
     from espsim.hil.testing.sil import Sil
 
 __all__ = ["Faults", "Frames"]
@@ -212,161 +212,6 @@ class Frames:
 def frames(sil: Sil) -> Frames:
     """Send frames on the SIL bus by name, correct or deliberately broken."""
     return Frames(sil)
-
-
-class Faults:
-    """Time-scheduled faults on the way from the plant to the ECU (and back).
-
-    Every fault starts at ``start`` (s of simulated time) and lasts ``duration`` seconds or
-    ``count`` frames (neither: until the end of the test), then is undone.
-    """
-
-    def __init__(self, sil: Sil) -> None:
-        self.sil = sil
-
-    def _add(
-        self,
-        kind: str,
-        message: str | None,
-        start: float,
-        duration: float | None,
-        count: int | None,
-        signal: str | None = None,
-        **params: Any,
-    ) -> Fault:
-        from espsim.hil.testing.faults import Fault
-
-        return self.sil.injector.add(
-            Fault(kind, message, start, duration, count, signal, dict(params))
-        )
-
-    def drop(
-        self, message: str, start: float, duration: float | None = None, count: int | None = None
-    ) -> Fault:
-        """The message stops arriving (a timeout)."""
-        return self._add("drop", message, start, duration, count)
-
-    def delay(
-        self,
-        message: str,
-        delay_s: float,
-        start: float,
-        duration: float | None = None,
-        count: int | None = None,
-    ) -> Fault:
-        return self._add("delay", message, start, duration, count, delay_s=delay_s)
-
-    def freeze_counter(
-        self, message: str, start: float, duration: float | None = None, count: int | None = None
-    ) -> Fault:
-        """The alive counter stays at its value at the start (CANoe: last valid counter)."""
-        return self._add("freeze_counter", message, start, duration, count)
-
-    def corrupt_crc(
-        self, message: str, start: float, duration: float | None = None, count: int | None = None
-    ) -> Fault:
-        return self._add("corrupt_crc", message, start, duration, count)
-
-    def bit_flip(
-        self,
-        message: str,
-        bit: int,
-        start: float,
-        duration: float | None = None,
-        count: int | None = None,
-    ) -> Fault:
-        """Payload bit ``bit`` inverted on the wire (the CRC no longer matches)."""
-        return self._add("bit_flip", message, start, duration, count, bit=bit)
-
-    def value(
-        self,
-        message: str,
-        signal: str,
-        value: float,
-        start: float,
-        duration: float | None = None,
-        count: int | None = None,
-        counter: str = "continue",
-    ) -> Fault:
-        """The signal stuck at ``value`` (correct CRC; counter ``continue`` or ``freeze``)."""
-        return self._add(
-            "value", message, start, duration, count, signal, value=value, counter=counter
-        )
-
-    def freeze(
-        self,
-        message: str,
-        signal: str,
-        start: float,
-        duration: float | None = None,
-        count: int | None = None,
-        counter: str = "continue",
-    ) -> Fault:
-        """The signal stuck at its value at the start."""
-        return self._add("freeze", message, start, duration, count, signal, counter=counter)
-
-    def offset(
-        self,
-        message: str,
-        signal: str,
-        offset: float,
-        start: float,
-        duration: float | None = None,
-        count: int | None = None,
-    ) -> Fault:
-        return self._add("offset", message, start, duration, count, signal, offset=offset)
-
-    def gain(
-        self,
-        message: str,
-        signal: str,
-        gain: float,
-        start: float,
-        duration: float | None = None,
-        count: int | None = None,
-    ) -> Fault:
-        return self._add("gain", message, start, duration, count, signal, gain=gain)
-
-    def random(
-        self,
-        message: str,
-        signal: str,
-        std: float,
-        start: float,
-        duration: float | None = None,
-        count: int | None = None,
-    ) -> Fault:
-        """Seeded Gaussian noise of ``std`` (signal unit) added."""
-        return self._add("random", message, start, duration, count, signal, std=std)
-
-    def babble(
-        self,
-        start: float,
-        duration: float | None = None,
-        frame_id: int = 0x000,
-        rate_hz: float = 4500.0,
-        data: bytes = bytes(8),
-    ) -> Fault:
-        """A babbling node floods ``frame_id`` at full bus rate: every frame with a higher
-        identifier loses arbitration for as long as it lasts."""
-        return self._add(
-            "babble", None, start, duration, None, frame_id=frame_id, rate_hz=rate_hz, data=data
-        )
-
-    def kill(self, process: str, start: float, duration: float | None = None) -> None:
-        """Kill the ``plant`` or ``ecu`` process at ``start``; restart it after ``duration``
-        (process mode only)."""
-        kill = getattr(self.sil, "kill", None)
-        if kill is None:
-            raise pytest.UsageError(
-                "faults.kill needs real processes: "
-                "@pytest.mark.sil(mode='processes') or --sil-processes"
-            )
-        kill(process, start, duration)
-
-    def bus_off(self, node: str, start: float, duration: float | None = None) -> Fault:
-        """A node (SAS, IMU, WSS, HCU, ESP) goes bus-off: none of its frames arrive."""
-        return self._add("bus_off", None, start, duration, None, node=node)
 
 
 @pytest.fixture

@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from espsim.ecu.esp import EspState
-from espsim.hil.testing.pytest_plugin import Faults
+from espsim.hil.testing.fault_schedule import Faults
 from espsim.hil.testing.sil import Sil, SilConfig
 from espsim.plant.driver import DriverInput, StepSteer
 

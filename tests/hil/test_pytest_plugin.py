@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from espsim.dbc import MessageStatus
-from espsim.hil.testing.pytest_plugin import Faults, Frames
+from espsim.hil.testing.fault_schedule import Faults
+from espsim.hil.testing.pytest_plugin import Frames
 from espsim.hil.testing.sil import ExpectationError, Sil
 
 ARTICLE_SWD = {"scenario": "sine-with-dwell", "vehicle": "article", "calibration": "article"}
