@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from espsim.dbc import MessageStatus
 from espsim.hil.testing.fault_schedule import Faults
-from espsim.hil.testing.pytest_plugin import Frames
+from espsim.hil.testing.frames import Frames
 from espsim.hil.testing.sil import ExpectationError, Sil
 
 ARTICLE_SWD = {"scenario": "sine-with-dwell", "vehicle": "article", "calibration": "article"}
@@ -18,6 +23,31 @@ def test_the_plugin_is_registered(pytester: pytest.Pytester) -> None:
     out = result.stdout.str()
     for name in ("sil", "can_bus", "frames", "faults"):
         assert f"\n{name} " in out or f"\n{name}\n" in out or f"{name} -- " in out, name
+
+
+HEAVY = ("numpy", "can", "cantools", "espsim.hil.testing.sil", "matplotlib", "filterpy", "scipy")
+
+
+def test_importing_the_plugin_is_cheap(tmp_path: Path) -> None:
+    """It loads in every pytest session of anyone who installs espsim: pytest and little else
+    (the rig, numpy and the CAN stack load when a test asks for a fixture)."""
+    code = (
+        "import json, sys, espsim.hil.testing.pytest_plugin; "
+        f"print(json.dumps([m for m in {HEAVY!r} if m in sys.modules]))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
+    )
+    assert json.loads(out.stdout) == []
+
+
+def test_the_helpers_are_importable_from_the_plugin_as_before() -> None:
+    from espsim.hil.testing import pytest_plugin
+
+    assert pytest_plugin.Faults is Faults
+    assert pytest_plugin.Frames is Frames
+    with pytest.raises(AttributeError, match="no attribute 'Sil'"):
+        _ = pytest_plugin.Sil  # type: ignore[attr-defined]
 
 
 def test_a_passing_and_a_failing_expectation(pytester: pytest.Pytester) -> None:
