@@ -21,6 +21,10 @@ from espsim.dbc.errors import EspsimError
 if TYPE_CHECKING:
     from espsim.hil.testing.injector import FaultInjector
 
+__tracebackhide__ = True
+"""pytest leaves this module's frames (the dataclasses' generated ``__init__`` too) out of a
+failure report: a bad parameter shows the test's line and the message (``--fulltrace``: all)."""
+
 __all__ = [
     "FAULTS",
     "Babble",

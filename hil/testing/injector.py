@@ -17,6 +17,7 @@ import can
 
 from espsim.dbc import Codec
 from espsim.dbc.e2e import COUNTER_BYTE, COUNTER_MASK
+from espsim.dbc.errors import UnknownMessageError
 from espsim.dbc.raw import frame, with_bit_flipped, with_crc_corrupted
 from espsim.hil.bus.gateway import apply_rules
 from espsim.hil.testing.faults import (
@@ -80,6 +81,7 @@ class FaultInjector:
     # -- scheduling ----------------------------------------------------------------------
     def add(self, fault: Fault) -> ScheduledFault:
         """Schedule ``fault``; its message, signal or node must be in the DBC."""
+        __tracebackhide__ = True  # a user's mistake: the report shows their line
         if not isinstance(fault, _KNOWN):
             raise FaultError(
                 f"not a fault the injector knows: {fault!r}; kinds: {', '.join(FAULTS)}"
@@ -90,10 +92,14 @@ class FaultInjector:
         return scheduled
 
     def _frame_ids(self, fault: Fault) -> frozenset[int]:
+        __tracebackhide__ = True
         if isinstance(fault, MessageFault):
-            spec = self.codec.network.message(fault.message)
-            if isinstance(fault, SignalFault):
-                spec.signal(fault.signal)  # a clear error for a signal the message lacks
+            try:  # a clear error for a message not in the DBC, or a signal it lacks
+                spec = self.codec.network.message(fault.message)
+                if isinstance(fault, SignalFault):
+                    spec.signal(fault.signal)
+            except UnknownMessageError as exc:
+                raise UnknownMessageError(f"{fault.kind} fault: {exc}") from None
             if isinstance(fault, BitFlip) and fault.bit >= 8 * spec.length:
                 raise FaultError(
                     f"bit_flip fault: bit must be below {8 * spec.length} "
@@ -106,6 +112,7 @@ class FaultInjector:
 
     def node_frame_ids(self, node: str) -> frozenset[int]:
         """Every frame ID the DBC says ``node`` sends."""
+        __tracebackhide__ = True
         ids = frozenset(s.frame_id for s in self.codec.network.messages if node in s.senders)
         if not ids:
             nodes = sorted({n for s in self.codec.network.messages for n in s.senders})

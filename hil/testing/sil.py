@@ -168,6 +168,7 @@ class Sil:
         """Wait until the latest ``message.signal`` satisfies ``expected`` (a value, ± the
         tolerance, or a predicate); returns it. A value older than the message's timeout does
         not count. Raises :class:`ExpectationError` explaining what was seen otherwise."""
+        __tracebackhide__ = True  # a failure shows the test's line, not these
         self.codec.network.message(message).cantools_message.get_signal_by_name(signal)
         if callable(expected):
             check = expected
@@ -184,6 +185,7 @@ class Sil:
     def expect_state(self, state: str, within: float = 1.0) -> None:
         """Wait until ``ESP_Status.ESP_State`` is ``state`` (Init, Ready, Intervening,
         Degraded, Fault, Off)."""
+        __tracebackhide__ = True
         if state not in STATES:
             raise ValueError(f"unknown ESP state {state!r}; states: {', '.join(STATES)}")
         value = int(STATES[state])
@@ -209,6 +211,7 @@ class Sil:
         within: float,
         names: dict[int, str] | None = None,
     ) -> float:
+        __tracebackhide__ = True
         start = self.now
         stale_after = self._stale_after(message)
 
@@ -228,6 +231,7 @@ class Sil:
 
     def expect_dtc(self, code: str, within: float = 1.0) -> None:
         """Wait until the ECU has DTC ``code`` (e.g. U0126) active (test failed)."""
+        __tracebackhide__ = True
         self.start()
         assert self.ecu is not None
         memory = self.ecu.esp.dtcs

@@ -77,6 +77,41 @@ def test_a_passing_and_a_failing_expectation(pytester: pytest.Pytester) -> None:
     assert "from 0 to 80" in out
 
 
+def test_a_failure_shows_the_users_line_and_the_explanation_not_espsims_frames(
+    pytester: pytest.Pytester,
+) -> None:
+    """Expectations and the fixtures' helpers hide their own frames (``__tracebackhide__``):
+    the report is the failing line of the test and the explanation."""
+    cases = {
+        'sil.expect_state("Intervening", within=0.2)': "expected Intervening (2) within 0.2 s",
+        'sil.expect_dtc("U0126", within=0.1)': "DTC U0126: expected active within 0.1 s",
+        'sil.expect_signal("ESP_Status", "ESP_VehicleSpeed", 30.0, within=0.3)': (
+            "ESP_Status.ESP_VehicleSpeed: expected 30 within 0.3 s"
+        ),
+        'faults.delay("WSS_WheelSpeeds", -0.004, start=0.0)': (
+            "FaultError: delay fault: delay_s must be >= 0, got -0.004"
+        ),
+        'faults.offset("IMU_YawRateAccel", "Nope", 1.0, start=0.0)': (
+            "offset fault: message IMU_YawRateAccel has no signal 'Nope'"
+        ),
+        'faults.bus_off("ABS", start=0.0)': "no messages are sent by node 'ABS'",
+        "frames.unknown_id(0x0B0)": "0x0B0 is in the DBC",
+    }
+    pytester.makepyfile(
+        "\n".join(
+            f"def test_{i}(sil, faults, frames):\n    sil.run(0.1)\n    {line}\n"
+            for i, line in enumerate(cases)
+        )
+    )
+    result = pytester.runpytest("-p", "no:cacheprovider")
+    result.assert_outcomes(failed=len(cases))
+    for line, explanation in cases.items():
+        result.stdout.fnmatch_lines([f">       {line}", f"E   *{explanation}*"])
+    out = result.stdout.str()
+    for internal in ("/hil/testing/", "/dbc/", "<string>", "_wait_for", "__post_init__"):
+        assert internal not in out, internal
+
+
 def test_leaks_are_reported(pytester: pytest.Pytester) -> None:
     pytester.makepyfile(
         """
