@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import can
+import pytest
 from codec_strategies import corner_values
 
 from espsim.dbc import DBC_PATH, Codec
@@ -21,6 +22,7 @@ def _cantools_command() -> list[str]:
     return [found] if found else [sys.executable, "-m", "cantools"]
 
 
+@pytest.mark.processes
 def test_log_decodes_with_cantools_decode(codec: Codec, tmp_path: Path) -> None:
     tx = codec.transmitter()
     log = tmp_path / "trace.log"

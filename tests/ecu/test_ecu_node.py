@@ -9,7 +9,7 @@ from closed_loop import closed_loop
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from espsim.dbc import Codec, MessageStatus
+from espsim.dbc import Codec, MessageStatus, Receiver
 from espsim.dbc.raw import frame
 from espsim.ecu.calibration import load_calibration
 from espsim.ecu.esp import EspFunction, EspInputs, EspOutputs, EspState
@@ -22,7 +22,9 @@ CODEC = Codec()
 CAL = load_calibration("article")
 
 
-def test_frames_cycle_times_and_task_monitor() -> None:
+def _ecu_alone_for_a_second() -> tuple[EcuNode, dict[str, list[float]], Receiver]:
+    """The ECU with no sensors on its bus for 1 s of lockstep time: the node, the times each
+    message was received at, and the receiver that took them."""
     with virtual_buses(2) as (ecu_bus, probe):
         ecu = EcuNode(ecu_bus, CODEC, CAL)
         rx = CODEC.receiver()
@@ -35,6 +37,11 @@ def test_frames_cycle_times_and_task_monitor() -> None:
                     spec = CODEC.network.by_frame_id(msg.arbitration_id)
                     assert spec is not None
                     seen.setdefault(spec.name, []).append(now)
+    return ecu, seen, rx
+
+
+def test_frames_cycle_times_and_task_monitor() -> None:
+    ecu, seen, rx = _ecu_alone_for_a_second()
     assert len(seen["ESP_BrakeRequest"]) == 101
     assert len(seen["ESP_Status"]) == 51
     assert len(seen["ESP_Monitor"]) == 11
@@ -44,10 +51,18 @@ def test_frames_cycle_times_and_task_monitor() -> None:
     assert status["ESP_ActiveDTCs"] == 4
     monitor = rx["ESP_Monitor"].values
     assert monitor["ESPMon_OverrunCount"] == ecu.overruns
-    assert 0 < monitor["ESPMon_CycleTimeLast"] < 10.0
+    assert monitor["ESPMon_CycleTimeLast"] > 0  # measured: its bound is the test below
     summary = ecu.summary()
     assert summary["cycles"] == 101
     assert {d["code"] for d in summary["dtcs"]} == {"U0126", "U0123", "U0121", "U0129"}  # type: ignore[index,union-attr]
+
+
+@pytest.mark.realtime
+def test_the_task_monitor_reports_a_cycle_time_within_the_10_ms_task() -> None:
+    """ESPMon_CycleTimeLast is the wall-clock compute time of the last cycle: a busy machine
+    can stretch one beyond 10 ms."""
+    _, _, rx = _ecu_alone_for_a_second()
+    assert 0 < rx["ESP_Monitor"].values["ESPMon_CycleTimeLast"] < 10.0
 
 
 def test_overruns_are_counted_and_logged_when_a_cycle_is_late(

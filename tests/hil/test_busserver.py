@@ -11,6 +11,7 @@ from collections.abc import Iterator
 
 import can
 import pytest
+from waiting import wait_until
 
 from espsim.hil.bus.canbits import frame_bits
 from espsim.hil.bus.server import BusServer
@@ -68,6 +69,7 @@ def test_frames_between_python_can_clients(
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SO_TIMESTAMPNS is Linux's")
+@pytest.mark.realtime
 def test_a_frame_is_timestamped_when_it_arrived_not_when_the_server_read_it(
     server: BusServer,
 ) -> None:
@@ -132,7 +134,11 @@ def test_no_frame_before_rawmode_is_acknowledged(server: BusServer) -> None:
         sock.sendall(b"< open vcan0 >")
         assert sock.recv(64) == b"< ok >"
         sender.send(can.Message(arbitration_id=0x10, data=b"\x01", is_extended_id=False))
-        time.sleep(0.2)
+        wait_until(
+            lambda: server.stats()["channels"].get("vcan0", {}).get("frames_in") == 1,
+            2.0,
+            "the server took the frame",
+        )
         sock.sendall(b"< rawmode >")
         assert sock.recv(64) == b"< ok >"  # alone: the earlier frame was not queued for it
         sender.send(can.Message(arbitration_id=0x11, data=b"\x02", is_extended_id=False))
@@ -194,6 +200,7 @@ def test_disconnect_mid_frame(server: BusServer) -> None:
         b.shutdown()
 
 
+@pytest.mark.realtime
 def test_a_stalled_client_is_dropped_others_get_everything() -> None:
     with BusServer(port=0, max_backlog=256 * 1024) as srv:
         a, b = _client(srv), _client(srv)
@@ -225,6 +232,7 @@ def test_binding_another_address_warns(caplog: pytest.LogCaptureFixture) -> None
     assert "reachable from other hosts" in caplog.text
 
 
+@pytest.mark.realtime
 def test_bus_model_times_arbitration_and_load() -> None:
     bitrate = 500_000
     with BusServer(port=0, bitrate=bitrate) as srv:
@@ -320,6 +328,7 @@ def test_espsim_opens_socketcand_buses_with_nagle_off(server: BusServer) -> None
 
 
 @pytest.mark.skipif(not hasattr(socket, "TCP_CORK"), reason="TCP_CORK is Linux's")
+@pytest.mark.realtime
 def test_frames_sent_in_one_write_arrive_together(server: BusServer) -> None:
     """OneWrite (espsim.hil.bus.opening) holds the first frame back until the block ends (the
     real-time loops use it for each poll): the server then wakes once and both frames carry

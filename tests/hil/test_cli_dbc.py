@@ -69,6 +69,7 @@ def test_bad_file_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert "espsim: error:" in err and "missing.dbc" in err
 
 
+@pytest.mark.processes
 def test_console_script_is_installed() -> None:
     script = Path(sys.executable).with_name("espsim")
     command = [str(script)] if script.exists() else [shutil.which("espsim") or "espsim"]

@@ -121,6 +121,7 @@ def test_scenarios_listing(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 @pytest.mark.skipif(not _has_vcan0(), reason="needs SocketCAN vcan0 (no AF_CAN here)")
+@pytest.mark.realtime
 def test_nodes_on_socketcan_vcan0() -> None:
     codec = Codec()
     with (

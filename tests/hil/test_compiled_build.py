@@ -54,13 +54,18 @@ def _run(tmp_path: Path, pure: bool) -> tuple[dict[str, object], list[str]]:
     return json.loads(result.stdout.strip().splitlines()[-1]), frames
 
 
+@pytest.mark.processes
+@pytest.mark.skipif(
+    not installed_compiled_modules(),
+    reason="nothing is compiled (an editable or ESPSIM_COMPILE=0 install): the comparison "
+    "would run pure Python against pure Python",
+)
 def test_compiled_and_pure_python_runs_give_identical_frames_and_states(tmp_path: Path) -> None:
     default, default_log = _run(tmp_path, pure=False)
     pure, pure_log = _run(tmp_path, pure=True)
     assert pure["compiled"] == []  # ESPSIM_PURE_PYTHON loaded every module from source
-    if installed_compiled_modules():
-        assert "espsim.plant.models.four_wheel" in default["compiled"]  # type: ignore[operator]
-        assert "espsim.dbc.receive" in default["compiled"]  # type: ignore[operator]
+    assert "espsim.plant.models.four_wheel" in default["compiled"]  # type: ignore[operator]
+    assert "espsim.dbc.receive" in default["compiled"]  # type: ignore[operator]
     assert len(default_log) > 2500  # every frame of the run, 5 s at 550 frames/s
     assert default_log == pure_log  # every frame, bit for bit and at the same time
     assert default["truth"] == pure["truth"]

@@ -36,6 +36,7 @@ def test_entry_points_name_modules_in_the_namespace() -> None:
 
 
 @pytest.mark.parametrize(("name", "version"), [("dbc", "0.3.1"), ("ecu", "0.5")])
+@pytest.mark.processes
 def test_espsim_works_beside_a_distribution_of_a_top_level_name(
     tmp_path: Path, name: str, version: str
 ) -> None:

@@ -17,12 +17,15 @@ from typing import Any
 
 import can
 import pytest
+from waiting import Lines, wait_until
 
 from espsim.dbc import DBC_PATH, Codec
 from espsim.hil.loop.processes import ESPSIM_COMMAND
 from espsim.hil.loop.procfs import child_processes, command_line, process_state
 
 ESPSIM = ESPSIM_COMMAND
+STARTUP_S = 30.0
+"""s: generous; a loaded 2-core machine starts three Python processes in a few seconds."""
 
 
 def _children(pid: int) -> list[int]:
@@ -32,6 +35,35 @@ def _children(pid: int) -> list[int]:
 def _alive(pid: int) -> bool:
     state = process_state(pid)
     return state is not None and state != "Z"
+
+
+def _argv(pid: int) -> list[str]:
+    return Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")[:-1]
+
+
+def _wait_until_the_ecu_sends(ecu: int) -> None:
+    """Until the ECU process's status frames are on its bus: the run is under way. Its command
+    line says where the bus is (``-c CHANNEL --bus-kwargs host=... port=...``)."""
+    argv = _argv(ecu)
+    kwargs = dict(a.split("=", 1) for a in argv[argv.index("--bus-kwargs") + 1 :])
+    status = Codec().network.message("ESP_Status").frame_id
+    with can.Bus(
+        interface="socketcand",
+        channel=argv[argv.index("-c") + 1],
+        host=kwargs["host"],
+        port=int(kwargs["port"]),
+    ) as bus:
+        wait_until(
+            lambda: (msg := bus.recv(0.1)) is not None and msg.arbitration_id == status,
+            STARTUP_S,
+            "an ESP_Status frame from the ECU process",
+        )
+
+
+def _wait_until_gone(pids: list[int]) -> None:
+    """Until none of ``pids`` is alive, or 5 s (the caller asserts)."""
+    with contextlib.suppress(AssertionError):
+        wait_until(lambda: not any(_alive(k) for k in pids), 5.0, f"{pids} gone")
 
 
 def _run_json(*args: str) -> dict[str, Any]:
@@ -49,18 +81,24 @@ def _run_json(*args: str) -> dict[str, Any]:
 
 
 @pytest.fixture
-def bus_server() -> Iterator[int]:
+def bus_server() -> Iterator[tuple[int, Lines]]:
+    """``espsim bus`` printing its frame counts every 50 ms: its port, and its stdout lines."""
     proc = subprocess.Popen(
-        [*ESPSIM, "bus", "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [*ESPSIM, "bus", "--port", "0", "--stats-interval", "0.05"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     assert proc.stdout is not None
     line = proc.stdout.readline()
     assert line.startswith("espsim bus listening on 127.0.0.1:"), line
-    yield int(line.split(":")[-1])
+    yield int(line.split(":")[-1]), Lines(proc.stdout)
     proc.send_signal(signal.SIGTERM)
     proc.wait(10)
 
 
+@pytest.mark.processes
+@pytest.mark.realtime
 def test_run_over_the_bus_server(tmp_path: Path) -> None:
     report = _run_json("--scenario", "step-steer", "--duration", "2.5", "--out", str(tmp_path))
     assert report["mode"] == "realtime"
@@ -101,32 +139,35 @@ def _live_run(tmp_path: Path, **popen: Any) -> Iterator[subprocess.Popen[str]]:
             proc.wait()
 
 
+@pytest.mark.processes
+@pytest.mark.realtime
 def test_a_killed_ecu_stops_the_run_cleanly(tmp_path: Path) -> None:
     with _live_run(tmp_path) as proc:
-        ecu = None
-        deadline = time.time() + 30
-        while ecu is None and time.time() < deadline:
-            kids = _children(proc.pid)
-            ecu = next((k for k in kids if " ecu " in command_line(k)), None)
-            time.sleep(0.05)
-        assert ecu is not None, "the ECU process never started"
+        ecu = wait_until(
+            lambda: next((k for k in _children(proc.pid) if " ecu " in command_line(k)), None),
+            STARTUP_S,
+            "the ECU process started",
+        )
         assert "tcp_tune=True" in command_line(
             ecu
         )  # Nagle off (espsim.hil.bus.opening.low_latency)
-        time.sleep(1.5)
+        _wait_until_the_ecu_sends(ecu)
         kids = _children(proc.pid)
         assert len(kids) == 3  # bus server, plant, ECU
         os.kill(ecu, signal.SIGKILL)
         _out, err = proc.communicate(timeout=30)
     assert proc.returncode == 1
     assert "the ecu process was killed by signal 9" in err
-    time.sleep(0.2)
+    _wait_until_gone(kids)
     assert [k for k in kids if _alive(k)] == [], "orphans left behind"
 
 
+@pytest.mark.processes
+@pytest.mark.realtime
 def test_python_can_logger_records_the_traffic_at_the_dbc_rates(
-    bus_server: int, tmp_path: Path
+    bus_server: tuple[int, Lines], tmp_path: Path
 ) -> None:
+    port, server_stats = bus_server
     bus = [
         "-i",
         "socketcand",
@@ -134,17 +175,20 @@ def test_python_can_logger_records_the_traffic_at_the_dbc_rates(
         "vcan0",
         "--bus-kwargs",
         "host=127.0.0.1",
-        f"port={bus_server}",
+        f"port={port}",
     ]
     log = tmp_path / "traffic.log"
     logger = subprocess.Popen(
-        [sys.executable, "-m", "can.logger", *bus, "-f", str(log)],
-        stdout=subprocess.DEVNULL,
+        [sys.executable, "-u", "-m", "can.logger", *bus, "-f", str(log)],
+        stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(1.5)  # python-can's logger connected
-    try:
+    assert logger.stdout is not None
+    try:  # python-can's logger prints this once its socketcand client is in raw mode
+        Lines(logger.stdout).wait_for(
+            lambda line: line.startswith("Connected to"), STARTUP_S, "the logger connected"
+        )
         plant = subprocess.run(
             [*ESPSIM, "plant", "--scenario", "step-steer", "--duration", "2.0", *bus],
             capture_output=True,
@@ -153,7 +197,7 @@ def test_python_can_logger_records_the_traffic_at_the_dbc_rates(
             check=False,
         )
         assert plant.returncode == 0, plant.stderr
-        time.sleep(0.3)
+        server_stats.wait_for(_everything_went_to_the_logger, 10.0, "the server's queue empty")
     finally:
         logger.send_signal(signal.SIGINT)
         logger.wait(10)
@@ -178,23 +222,37 @@ def test_python_can_logger_records_the_traffic_at_the_dbc_rates(
     assert "SAS_SteeringWheelAngle: 40.0 deg" in decoded.stdout
 
 
+@pytest.mark.processes
+@pytest.mark.realtime
+def _everything_went_to_the_logger(line: str) -> bool:
+    """A stats line of ``espsim bus`` with the plant gone and every frame it sent handed to
+    the logger's socket."""
+    stats = json.loads(line)
+    clients, vcan0 = stats["clients"], stats["channels"].get("vcan0")
+    return (
+        vcan0 is not None
+        and len(clients) == 1
+        and clients[0]["frames_out"] == vcan0["frames_in"] > 0
+    )
+
+
 def test_ctrl_c_stops_everything(tmp_path: Path) -> None:
     with _live_run(tmp_path, start_new_session=True) as proc:
-        deadline = time.time() + 30
-        kids: list[int] = []
-        while len(kids) < 3 and time.time() < deadline:
-            kids = _children(proc.pid)
-            time.sleep(0.05)
+        with contextlib.suppress(AssertionError):
+            wait_until(lambda: len(_children(proc.pid)) >= 3, STARTUP_S, "3 children")
+        kids = _children(proc.pid)
         assert len(kids) == 3
-        time.sleep(1.0)
+        _wait_until_the_ecu_sends(next(k for k in kids if " ecu " in command_line(k)))
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
         _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130
     assert "interrupted" in err
-    time.sleep(0.2)
+    _wait_until_gone(kids)
     assert [k for k in kids if _alive(k)] == []
 
 
+@pytest.mark.processes
+@pytest.mark.realtime
 def test_lockstep_and_real_time_agree(tmp_path: Path) -> None:
     """The same scenario, seed and calibration in both modes: the FMVSS 126 figures agree to
     within 5 % of the peak yaw rate, 0.05 in the yaw-rate ratios, 0.15 m of displacement and
@@ -220,6 +278,8 @@ def test_lockstep_and_real_time_agree(tmp_path: Path) -> None:
     assert b["cos_s"] - b["bos_s"] == pytest.approx(a["cos_s"] - a["bos_s"], abs=0.03)
 
 
+@pytest.mark.processes
+@pytest.mark.realtime
 def test_run_with_parameter_files_by_path(tmp_path: Path) -> None:
     """Vehicle, calibration and scenario given as files reach the child processes."""
     from espsim.ecu.calibration import CALIBRATION_DIR
@@ -252,6 +312,7 @@ def test_run_with_parameter_files_by_path(tmp_path: Path) -> None:
     assert report["frames"]["ESP_BrakeRequest"]["received"] > 100
 
 
+@pytest.mark.realtime
 def test_real_time_loop_hands_frames_to_the_node_as_they_arrive() -> None:
     """``run_realtime(wake_on=...)`` waits in ``bus.recv``: every frame reaches ``on_frame``
     (none lost, none taken twice) and the nodes are polled right after each one."""
@@ -277,9 +338,10 @@ def test_real_time_loop_hands_frames_to_the_node_as_they_arrive() -> None:
 
         def send() -> None:
             for i in range(5):
-                time.sleep(0.02)
+                time.sleep(0.02)  # frames 20 ms apart: each arrives on its own
                 sender.send(can.Message(arbitration_id=i + 1, data=b"", is_extended_id=False))
-            time.sleep(0.05)
+            with contextlib.suppress(AssertionError):  # a missing frame: the assertions say
+                wait_until(lambda: "frame 5" in node.events, 5.0, "the last frame handled")
             stop.set()
 
         thread = threading.Thread(target=send)
@@ -293,6 +355,7 @@ def test_real_time_loop_hands_frames_to_the_node_as_they_arrive() -> None:
             assert node.events[i + 1] == "poll"
 
 
+@pytest.mark.realtime
 def test_deadlines_and_spinning_sleep() -> None:
     from espsim.hil.loop.clock import RealTimeClock
     from espsim.hil.loop.realtime import deadline_sources, next_deadline
@@ -314,9 +377,14 @@ def test_deadlines_and_spinning_sleep() -> None:
     clock = RealTimeClock()
     target = clock.now() + 0.005
     late = clock.sleep_until(target, spin_s=0.002)
-    assert clock.now() >= target and late >= 0.0
+    woke = clock.now()
+    assert woke >= target
+    assert 0.0 <= late <= woke - target  # how late it woke, measured when it woke: no later
+    past = clock.now() - 0.010
+    assert clock.sleep_until(past) >= 0.010  # a deadline already past: late by at least that
 
 
+@pytest.mark.processes
 def test_procfs_sees_a_child_its_state_and_command_line() -> None:
     child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)", "marker"])
     try:
@@ -330,6 +398,7 @@ def test_procfs_sees_a_child_its_state_and_command_line() -> None:
     assert child.pid not in child_processes(os.getpid())
 
 
+@pytest.mark.processes
 def test_a_stopped_childs_death_is_explained_with_its_stderr(tmp_path: Path) -> None:
     from espsim.hil.loop.processes import Child
 

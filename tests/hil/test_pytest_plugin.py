@@ -28,6 +28,7 @@ def test_the_plugin_is_registered(pytester: pytest.Pytester) -> None:
 HEAVY = ("numpy", "can", "cantools", "espsim.hil.testing.sil", "matplotlib", "filterpy", "scipy")
 
 
+@pytest.mark.processes
 def test_importing_the_plugin_is_cheap(tmp_path: Path) -> None:
     """It loads in every pytest session of anyone who installs espsim: pytest and little else
     (the rig, numpy and the CAN stack load when a test asks for a fixture)."""
@@ -266,6 +267,8 @@ class TestFaultKinds:
 
 
 @pytest.mark.sil(mode="processes", esp=False)
+@pytest.mark.processes
+@pytest.mark.realtime
 def test_process_mode_time_starts_once_and_never_runs_back(sil: Sil) -> None:
     """Without an ESP the plant drives off at once and sends while the ECU process starts:
     those frames have times at the rig's start, never later ones that then jump back."""
@@ -277,6 +280,8 @@ def test_process_mode_time_starts_once_and_never_runs_back(sil: Sil) -> None:
 
 
 @pytest.mark.sil(mode="processes")
+@pytest.mark.processes
+@pytest.mark.realtime
 def test_process_mode_kill_and_restart(sil: Sil, faults: Faults) -> None:
     sil.expect_state("Ready", within=5.0)
     faults.kill("ecu", start=sil.now + 0.2, duration=0.8)

@@ -217,6 +217,7 @@ def test_rolling_resistance_and_drag_slow_a_coasting_car() -> None:
     assert plain.step(plain.initial_state(30.0), Inputs(), DT).ax == 0.0
 
 
+@pytest.mark.processes
 def test_the_models_load_without_the_can_stack(tmp_path: Path) -> None:
     """Pure models: importing them must not drag in cantools or python-can (dbc loads its
     names on first use)."""
