@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from espsim.dbc import MessageStatus
-from espsim.hil.testing.pytest_plugin import Faults, Frames
+from espsim.hil.testing.fault_schedule import Faults
+from espsim.hil.testing.frames import Frames
 from espsim.hil.testing.sil import ExpectationError, Sil
 
 ARTICLE_SWD = {"scenario": "sine-with-dwell", "vehicle": "article", "calibration": "article"}
@@ -17,6 +23,32 @@ def test_the_plugin_is_registered(pytester: pytest.Pytester) -> None:
     out = result.stdout.str()
     for name in ("sil", "can_bus", "frames", "faults"):
         assert f"\n{name} " in out or f"\n{name}\n" in out or f"{name} -- " in out, name
+
+
+HEAVY = ("numpy", "can", "cantools", "espsim.hil.testing.sil", "matplotlib", "filterpy", "scipy")
+
+
+@pytest.mark.processes
+def test_importing_the_plugin_is_cheap(tmp_path: Path) -> None:
+    """It loads in every pytest session of anyone who installs espsim: pytest and little else
+    (the rig, numpy and the CAN stack load when a test asks for a fixture)."""
+    code = (
+        "import json, sys, espsim.hil.testing.pytest_plugin; "
+        f"print(json.dumps([m for m in {HEAVY!r} if m in sys.modules]))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
+    )
+    assert json.loads(out.stdout) == []
+
+
+def test_the_helpers_are_importable_from_the_plugin_as_before() -> None:
+    from espsim.hil.testing import pytest_plugin
+
+    assert pytest_plugin.Faults is Faults
+    assert pytest_plugin.Frames is Frames
+    with pytest.raises(AttributeError, match="no attribute 'Sil'"):
+        _ = pytest_plugin.Sil  # type: ignore[attr-defined]
 
 
 def test_a_passing_and_a_failing_expectation(pytester: pytest.Pytester) -> None:
@@ -44,6 +76,41 @@ def test_a_passing_and_a_failing_expectation(pytester: pytest.Pytester) -> None:
     assert "last seen Ready (1) at t=0.200 s" in out
     assert "ESP_Status.ESP_VehicleSpeed: expected 30 ± 1 within 0.3 s" in out
     assert "from 0 to 80" in out
+
+
+def test_a_failure_shows_the_users_line_and_the_explanation_not_espsims_frames(
+    pytester: pytest.Pytester,
+) -> None:
+    """Expectations and the fixtures' helpers hide their own frames (``__tracebackhide__``):
+    the report is the failing line of the test and the explanation."""
+    cases = {
+        'sil.expect_state("Intervening", within=0.2)': "expected Intervening (2) within 0.2 s",
+        'sil.expect_dtc("U0126", within=0.1)': "DTC U0126: expected active within 0.1 s",
+        'sil.expect_signal("ESP_Status", "ESP_VehicleSpeed", 30.0, within=0.3)': (
+            "ESP_Status.ESP_VehicleSpeed: expected 30 within 0.3 s"
+        ),
+        'faults.delay("WSS_WheelSpeeds", -0.004, start=0.0)': (
+            "FaultError: delay fault: delay_s must be >= 0, got -0.004"
+        ),
+        'faults.offset("IMU_YawRateAccel", "Nope", 1.0, start=0.0)': (
+            "offset fault: message IMU_YawRateAccel has no signal 'Nope'"
+        ),
+        'faults.bus_off("ABS", start=0.0)': "no messages are sent by node 'ABS'",
+        "frames.unknown_id(0x0B0)": "0x0B0 is in the DBC",
+    }
+    pytester.makepyfile(
+        "\n".join(
+            f"def test_{i}(sil, faults, frames):\n    sil.run(0.1)\n    {line}\n"
+            for i, line in enumerate(cases)
+        )
+    )
+    result = pytester.runpytest("-p", "no:cacheprovider")
+    result.assert_outcomes(failed=len(cases))
+    for line, explanation in cases.items():
+        result.stdout.fnmatch_lines([f">       {line}", f"E   *{explanation}*"])
+    out = result.stdout.str()
+    for internal in ("/hil/testing/", "/dbc/", "<string>", "_wait_for", "__post_init__"):
+        assert internal not in out, internal
 
 
 def test_leaks_are_reported(pytester: pytest.Pytester) -> None:
@@ -200,6 +267,8 @@ class TestFaultKinds:
 
 
 @pytest.mark.sil(mode="processes", esp=False)
+@pytest.mark.processes
+@pytest.mark.realtime
 def test_process_mode_time_starts_once_and_never_runs_back(sil: Sil) -> None:
     """Without an ESP the plant drives off at once and sends while the ECU process starts:
     those frames have times at the rig's start, never later ones that then jump back."""
@@ -211,6 +280,8 @@ def test_process_mode_time_starts_once_and_never_runs_back(sil: Sil) -> None:
 
 
 @pytest.mark.sil(mode="processes")
+@pytest.mark.processes
+@pytest.mark.realtime
 def test_process_mode_kill_and_restart(sil: Sil, faults: Faults) -> None:
     sil.expect_state("Ready", within=5.0)
     faults.kill("ecu", start=sil.now + 0.2, duration=0.8)
