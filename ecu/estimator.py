@@ -10,15 +10,17 @@ be missing (None) for a cycle, then only the prediction runs.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Protocol
+from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import numpy as np
-from filterpy.kalman import KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from espsim.ecu.calibration import Estimator as EstimatorCal
 from espsim.ecu.calibration import NominalVehicle
 from espsim.ecu.kalman import Kalman2
 from espsim.ecu.model import Bicycle, discretise
+
+if TYPE_CHECKING:  # filterpy (with scipy.stats) is imported only by the filters that use it
+    from filterpy.kalman import KalmanFilter
 
 GRAVITY = 9.81
 MIN_SPEED = 3.0
@@ -79,6 +81,8 @@ class LinearKalman:
         if backend == "floats":
             self.filter = Kalman2((0.0, 0.0), p0)
         else:
+            from filterpy.kalman import KalmanFilter
+
             kf = KalmanFilter(dim_x=2, dim_z=2, dim_u=2)
             kf.x = np.zeros((2, 1))
             kf.P = np.array(p0)
@@ -202,6 +206,8 @@ class SaturatingUkf:
         length = vehicle.wheelbase_m
         self._fz_front = vehicle.mass_kg * GRAVITY * vehicle.cg_to_rear_axle_m / length
         self._fz_rear = vehicle.mass_kg * GRAVITY * vehicle.cg_to_front_axle_m / length
+        from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
         points = MerweScaledSigmaPoints(2, alpha=0.3, beta=2.0, kappa=0.0)
         ukf = UnscentedKalmanFilter(
             dim_x=2, dim_z=2, dt=0.01, hx=self._hx, fx=self._fx, points=points

@@ -1,45 +1,88 @@
-"""The ``espsim`` command: a thin dispatcher over one module per subcommand."""
+"""The ``espsim`` command: a thin dispatcher over one module per subcommand.
+
+Only the module of the subcommand given is imported (``espsim --help`` imports none), so a
+command's start-up pays for what that command uses and nothing else.
+"""
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
 
 from espsim.dbc.errors import EspsimError
 
-#: Subcommand modules, in the order ``espsim --help`` lists them. Each defines
-#: ``add_subparser(subparsers)`` and sets ``func`` (namespace -> exit code) as its default.
-COMMAND_MODULES: tuple[str, ...] = (
-    "espsim.hil.commands.dbc_table",
-    "espsim.hil.commands.analyze",
-    "espsim.hil.commands.calibrate",
-    "espsim.hil.commands.run",
-    "espsim.hil.commands.bus",
-    "espsim.hil.commands.plant",
-    "espsim.hil.commands.ecu",
-    "espsim.hil.commands.dump",
-    "espsim.hil.commands.scenarios",
-    "espsim.hil.commands.series",
-    "espsim.hil.commands.bench",
+
+class Command(NamedTuple):
+    """A subcommand: its name, its module and the one line ``espsim --help`` shows for it.
+
+    The module (in :data:`COMMAND_PACKAGE`) defines ``DESCRIPTION`` and
+    ``add_arguments(parser)``, which adds the options and sets ``func`` (namespace -> exit
+    code) as a default.
+    """
+
+    name: str
+    module: str
+    help: str
+
+
+#: The subcommands, in the order ``espsim --help`` lists them.
+COMMANDS: tuple[Command, ...] = (
+    Command("dbc", "dbc_table", "print the CAN message table of the network"),
+    Command(
+        "analyze", "analyze", "linear handling analysis of a vehicle (Kus, poles, step-steer plots)"
+    ),
+    Command(
+        "calibrate",
+        "calibrate",
+        "print the LQR gain schedule and filter settings of an ECU calibration",
+    ),
+    Command("run", "run", "run a scenario (plant + ECU) and report metrics, log and plots"),
+    Command("bus", "bus", "serve a virtual CAN bus over TCP (socketcand protocol)"),
+    Command(
+        "plant",
+        "plant",
+        "run the plant (car, sensors, hydraulic unit) on a CAN bus in real time",
+    ),
+    Command("ecu", "ecu", "run the ESP ECU on a CAN bus in real time"),
+    Command("dump", "dump", "print live or logged CAN traffic, one decoded line per frame"),
+    Command("scenarios", "scenarios", "list the scenarios"),
+    Command("series", "series", "the FMVSS 126 sine-with-dwell amplitude series, ESP off and on"),
+    Command(
+        "bench",
+        "bench",
+        "measure real-time factor, ECU compute, latency, jitter, loss and throughput",
+    ),
 )
+COMMAND_PACKAGE = "espsim.hil.commands"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every registered subcommand."""
-    parser = argparse.ArgumentParser(
-        prog="espsim",
-        description="Vehicle CAN-bus ECU emulator for software-in-the-loop testing of an ESP.",
-    )
+class VersionAction(argparse.Action):
+    """``--version``: the version and the build, looked up only when asked for."""
+
+    def __init__(self, option_strings: list[str], dest: str, **kwargs: Any) -> None:
+        kwargs.setdefault("help", "print the version and the build (compiled or pure Python)")
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
+        print(f"espsim {version_text()}")
+        parser.exit()
+
+
+def version_text() -> str:
+    """``0.1.0 (33 modules compiled with mypyc)``, ``0.1.0 (pure Python)``, ..."""
     from importlib.metadata import PackageNotFoundError, version
+
+    from espsim.dbc.pure_python import build_info
 
     try:
         ver = version("espsim")
     except PackageNotFoundError:
         ver = "unknown"
-    from espsim.dbc.pure_python import build_info
-
     info = build_info()
     if info["compiled"]:
         build = f"{info['compiled_modules_installed']} modules compiled with mypyc"
@@ -47,27 +90,81 @@ def build_parser() -> argparse.ArgumentParser:
         build = "pure Python (ESPSIM_PURE_PYTHON is set)"
     else:
         build = "pure Python"
-    parser.add_argument("--version", action="version", version=f"espsim {ver} ({build})")
+    return f"{ver} ({build})"
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser with every subcommand; with ``only``, just that subcommand's
+    module is imported and its options added (the others are listed by name and help)."""
+    parser = argparse.ArgumentParser(
+        prog="espsim",
+        description="Vehicle CAN-bus ECU emulator for software-in-the-loop testing of an ESP.",
+    )
+    parser.add_argument("--version", action=VersionAction)
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the traceback of an error instead of its one-line message",
+    )
+    parser.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="more logging: -v information, -vv debugging (default: warnings only)",
+    )
     subparsers = parser.add_subparsers(title="commands", metavar="COMMAND", required=True)
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).add_subparser(subparsers)
+    for command in COMMANDS:
+        if only is not None and command.name != only:
+            subparsers.add_parser(command.name, help=command.help)
+            continue
+        module = importlib.import_module(f"{COMMAND_PACKAGE}.{command.module}")
+        sub = subparsers.add_parser(command.name, help=command.help, description=module.DESCRIPTION)
+        module.add_arguments(sub)
     return parser
+
+
+def command_named(argv: Sequence[str]) -> str:
+    """The subcommand in ``argv``: the first word that is not an option ("" if none; the
+    options before it take no value)."""
+    return next((word for word in argv if not word.startswith("-")), "")
+
+
+def configure_logging(verbosity: int, command: str) -> None:
+    """Warnings by default, information with -v, debugging with -vv; each line named."""
+    level = max(logging.DEBUG, logging.WARNING - 10 * verbosity)
+    logging.basicConfig(level=level, format=f"espsim {command}: %(message)s")
+
+
+def one_blas_thread() -> None:
+    """Run BLAS (OpenBLAS under numpy and scipy) in one thread, unless the environment says
+    otherwise: espsim's matrices are 2×2 to 4×4, and waking BLAS threads for them made the
+    ECU's start-up (66 Riccati solutions) 6× slower on two cores (0.29 s against 0.05 s).
+    Takes effect only when numpy is not yet imported; child processes inherit it."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``espsim`` console script; returns the exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    one_blas_thread()
+    words = list(sys.argv[1:] if argv is None else argv)
+    command = command_named(words)
+    args = build_parser(only=command).parse_args(words)
+    configure_logging(args.verbose, command)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
     except EspsimError as exc:
+        if args.debug:
+            raise
         print(f"espsim: error: {exc}", file=sys.stderr)
         return 1
     except BrokenPipeError:  # e.g. `espsim dbc | head`
         sys.stderr.close()
         return 0
     except KeyboardInterrupt:
+        if args.debug:
+            raise
         print("espsim: interrupted", file=sys.stderr)
         return 130
 

@@ -13,18 +13,20 @@ if TYPE_CHECKING:
 DEFAULT_SPEEDS_KPH = (65.0, 135.0)
 
 
-def add_subparser(subparsers: Any) -> None:
-    parser = subparsers.add_parser(
-        "analyze",
-        help="linear handling analysis of a vehicle (Kus, poles, step-steer plots)",
-        description="Understeer gradient, characteristic or critical speed and the poles of the "
-        "linear bicycle model at each speed; --plot writes the seed-000 comparison "
-        "(linear vs bilinear tires, constant steer) as PNG.",
-    )
+DESCRIPTION = (
+    "Understeer gradient, characteristic or critical speed and the poles of the "
+    "linear bicycle model at each speed; --plot writes the seed-000 comparison "
+    "(linear vs bilinear tires, constant steer) as PNG."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``espsim analyze``."""
     parser.add_argument(
         "--vehicle",
         default="assignment",
-        help="packaged vehicle name or TOML file (default: %(default)s)",
+        help="packaged vehicle name or TOML file (default: %(default)s, the "
+        "1780 kg autonomous-vehicle platform)",
     )
     parser.add_argument(
         "--speed-kph",

@@ -18,15 +18,16 @@ TARGETS = {
 }
 
 
-def add_subparser(subparsers: Any) -> None:
-    parser = subparsers.add_parser(
-        "bench",
-        help="measure real-time factor, ECU compute, latency, jitter, loss and throughput",
-        description="Benchmarks, each as median and p99 over repeated runs: lockstep real-time "
-        "factor (with its breakdown and a no-CAN baseline), ECU cycle compute time, reaction "
-        "latency, transmit jitter and frame loss over the bus server with separate processes, "
-        "and bus-server throughput against offered load beside python-can's virtual bus.",
-    )
+DESCRIPTION = (
+    "Benchmarks, each as median and p99 over repeated runs: lockstep real-time "
+    "factor (with its breakdown and a no-CAN baseline), ECU cycle compute time, reaction "
+    "latency, transmit jitter and frame loss over the bus server with separate processes, "
+    "and bus-server throughput against offered load beside python-can's virtual bus."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``espsim bench``."""
     parser.add_argument("--quick", action="store_true", help="short version (about 1 min)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run)

@@ -4,21 +4,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import sys
-from typing import Any
+
+from espsim.hil.commands.options import DEFAULT_SEED
+
+DESCRIPTION = (
+    "Serve virtual CAN buses to python-can's socketcand client: connect with "
+    "-i socketcand -c vcan0 --bus-kwargs host=127.0.0.1 port=29536 (python -m can.logger, "
+    "python -m can.viewer, cantools monitor and espsim's nodes alike)."
+)
 
 
-def add_subparser(subparsers: Any) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``espsim bus``."""
     from espsim.hil.bus.server import DEFAULT_HOST, DEFAULT_PORT
 
-    parser = subparsers.add_parser(
-        "bus",
-        help="serve a virtual CAN bus over TCP (socketcand protocol)",
-        description="Serve virtual CAN buses to python-can's socketcand client: connect with "
-        "-i socketcand -c vcan0 --bus-kwargs host=127.0.0.1 port=29536 (python -m can.logger, "
-        "python -m can.viewer, cantools monitor and espsim's nodes alike).",
-    )
     parser.add_argument(
         "--host",
         default=DEFAULT_HOST,
@@ -40,7 +40,12 @@ def add_subparser(subparsers: Any) -> None:
         default=0.0,
         help="with --bitrate: share of frames hit by an error frame",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the error injection")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=DEFAULT_SEED,
+        help="seed of the error injection (default: %(default)s)",
+    )
     parser.add_argument(
         "--stats-interval",
         type=float,
@@ -55,7 +60,6 @@ def run(args: argparse.Namespace) -> int:
     from espsim.hil.bus.server import BusServer
     from espsim.hil.loop.realtime import stop_on_signals
 
-    logging.basicConfig(level=logging.WARNING, format="espsim bus: %(message)s")
     if args.error_rate and not args.bitrate:
         raise SystemExit("espsim bus: error: --error-rate needs --bitrate (the bus model)")
     if not 0.0 <= args.error_rate < 1.0:

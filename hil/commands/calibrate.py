@@ -7,15 +7,15 @@ import dataclasses
 import json
 from typing import Any
 
+DESCRIPTION = (
+    "Solve the LQR (scipy.linalg.solve_continuous_are) on the calibration's "
+    "bicycle model over its speed table, or at one speed, and print the gains with the "
+    "Kalman filter settings."
+)
 
-def add_subparser(subparsers: Any) -> None:
-    parser = subparsers.add_parser(
-        "calibrate",
-        help="print the LQR gain schedule and filter settings of an ECU calibration",
-        description="Solve the LQR (scipy.linalg.solve_continuous_are) on the calibration's "
-        "bicycle model over its speed table, or at one speed, and print the gains with the "
-        "Kalman filter settings.",
-    )
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``espsim calibrate``."""
     parser.add_argument(
         "--calibration",
         default="article",

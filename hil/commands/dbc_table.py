@@ -10,14 +10,14 @@ from typing import Any
 
 from espsim.dbc.spec import MessageSpec, Network
 
+DESCRIPTION = (
+    "Print the message table of the espsim network (dbc/esp.dbc): ID, name, "
+    "sender, receivers, DLC, cycle time and E2E protection."
+)
 
-def add_subparser(subparsers: Any) -> None:
-    parser = subparsers.add_parser(
-        "dbc",
-        help="print the CAN message table of the network",
-        description="Print the message table of the espsim network (dbc/esp.dbc): ID, name, "
-        "sender, receivers, DLC, cycle time and E2E protection.",
-    )
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``espsim dbc``."""
     parser.add_argument(
         "--dbc", type=Path, default=None, metavar="FILE", help="another DBC file to describe"
     )

@@ -11,15 +11,15 @@ from typing import Any
 import can
 import can.cli
 
+DESCRIPTION = (
+    "Print traffic candump-style, one line per frame, decoded with the DBC and "
+    "checked like the ECU checks it (E2E status at the end of the line). Live from a "
+    "python-can bus, or from a log file (any python-can format: .log .asc .blf .mf4 ...)."
+)
 
-def add_subparser(subparsers: Any) -> None:
-    parser = subparsers.add_parser(
-        "dump",
-        help="print live or logged CAN traffic, one decoded line per frame",
-        description="Print traffic candump-style, one line per frame, decoded with the DBC and "
-        "checked like the ECU checks it (E2E status at the end of the line). Live from a "
-        "python-can bus, or from a log file (any python-can format: .log .asc .blf .mf4 ...).",
-    )
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``espsim dump``."""
     parser.add_argument("--file", type=Path, help="read this log instead of a live bus")
     parser.add_argument(
         "-m",

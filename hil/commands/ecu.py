@@ -4,20 +4,26 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
 
 import can.cli
 
+from espsim.hil.commands.options import DEFAULT_CALIBRATION, add_no_esp_argument
 
-def add_subparser(subparsers: Any) -> None:
-    parser = subparsers.add_parser(
-        "ecu",
-        help="run the ESP ECU on a CAN bus in real time",
-        description="Run the ESP ECU's 10 ms task on a python-can bus (vcan0, the espsim bus "
-        "server, ...) until stopped (Ctrl-C, SIGTERM) or --duration.",
+DESCRIPTION = (
+    "Run the ESP ECU's 10 ms task on a python-can bus (vcan0, the espsim bus "
+    "server, ...) until stopped (Ctrl-C, SIGTERM) or --duration."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``espsim ecu``."""
+    parser.add_argument(
+        "--calibration",
+        default=DEFAULT_CALIBRATION,
+        metavar="NAME_OR_FILE",
+        help="ECU calibration, packaged name or TOML file (default: %(default)s)",
     )
-    parser.add_argument("--calibration", default="sedan", metavar="NAME_OR_FILE")
-    parser.add_argument("--off", action="store_true", help="ESP switched off (state Off)")
+    add_no_esp_argument(parser, "ESP switched off (state Off)", aliases=("--off",))
     parser.add_argument(
         "--sync-on",
         default="IMU_YawRateAccel",
@@ -44,21 +50,18 @@ def add_subparser(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import logging
-
     from espsim.dbc import Codec
     from espsim.ecu.calibration import load_calibration
     from espsim.ecu.node import EcuNode
     from espsim.hil.bus.opening import open_bus
     from espsim.hil.loop.realtime import announce, run_realtime, stop_on_signals, write_json
 
-    logging.basicConfig(level=logging.WARNING, format="espsim ecu: %(message)s")
     stop = stop_on_signals()
     calibration = load_calibration(args.calibration)
     bus = open_bus(args)
     try:
         sync = None if args.sync_on.lower() == "none" else args.sync_on
-        node = EcuNode(bus, Codec(), calibration, enabled=not args.off, sync_on=sync)
+        node = EcuNode(bus, Codec(), calibration, enabled=not args.no_esp, sync_on=sync)
         announce(f"espsim ecu ready: calibration {calibration.name}")
         run_realtime(
             [node],

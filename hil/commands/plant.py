@@ -8,24 +8,21 @@ from typing import Any
 
 import can.cli
 
+from espsim.hil.commands.options import add_scenario_arguments
+
 HOLD_LIMIT_S = 60.0
 """s: how long --hold keeps the car on the bus without being stopped."""
 
 
-def add_subparser(subparsers: Any) -> None:
-    parser = subparsers.add_parser(
-        "plant",
-        help="run the plant (car, sensors, hydraulic unit) on a CAN bus in real time",
-        description="Simulate the car of a scenario and exchange its frames on a python-can bus "
-        "(vcan0, the espsim bus server, ...) in real time.",
-    )
-    parser.add_argument("--scenario", default="sine-with-dwell", metavar="NAME_OR_FILE")
-    parser.add_argument("--vehicle", default="sedan", metavar="NAME_OR_FILE")
-    parser.add_argument("--mu", type=float, help="road friction")
-    parser.add_argument("--seed", type=int, default=0, help="sensor noise seed")
-    parser.add_argument(
-        "--duration", type=float, metavar="S", help="simulated seconds (default: the scenario's)"
-    )
+DESCRIPTION = (
+    "Simulate the car of a scenario and exchange its frames on a python-can bus "
+    "(vcan0, the espsim bus server, ...) in real time."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``espsim plant``."""
+    add_scenario_arguments(parser, calibration=False)
     parser.add_argument(
         "--truth", type=Path, metavar="FILE", help="write what the car really did (.npz) at the end"
     )

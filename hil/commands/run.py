@@ -10,39 +10,23 @@ from typing import Any
 
 import can.cli
 
-DEFAULT_SCENARIO = "sine-with-dwell"
-DEFAULT_VEHICLE = "sedan"
+from espsim.hil.commands.options import add_no_esp_argument, add_scenario_arguments
+
+DESCRIPTION = (
+    "Run a scenario: by default the bus server, the plant process and the ECU "
+    "process, in real time; --lockstep runs the same nodes in one process on a stepped "
+    "clock. Writes the bus log, the metrics (JSON) and a PNG report to --out."
+)
 
 
-def add_subparser(subparsers: Any) -> None:
-    parser = subparsers.add_parser(
-        "run",
-        help="run a scenario (plant + ECU) and report metrics, log and plots",
-        description="Run a scenario: by default the bus server, the plant process and the ECU "
-        "process, in real time; --lockstep runs the same nodes in one process on a stepped "
-        "clock. Writes the bus log, the metrics (JSON) and a PNG report to --out.",
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``espsim run``."""
+    add_scenario_arguments(parser)
+    add_no_esp_argument(
+        parser,
+        "ESP switched off: in lockstep the ECU runs in state Off, in real time the plant "
+        "runs without an ECU process",
     )
-    parser.add_argument(
-        "--scenario",
-        default=DEFAULT_SCENARIO,
-        metavar="NAME_OR_FILE",
-        help="packaged scenario or TOML file (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--vehicle",
-        default=DEFAULT_VEHICLE,
-        metavar="NAME_OR_FILE",
-        help="plant vehicle (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--calibration",
-        metavar="NAME_OR_FILE",
-        help="ECU calibration (default: the one named like the vehicle)",
-    )
-    parser.add_argument(
-        "--mu", type=float, help="road friction (default: the scenario's, else the vehicle's)"
-    )
-    parser.add_argument("--no-esp", action="store_true", help="the plant alone, no ECU")
     parser.add_argument(
         "--lockstep", action="store_true", help="one process, stepped clock: fast and deterministic"
     )
@@ -50,11 +34,9 @@ def add_subparser(subparsers: Any) -> None:
         "--lockstep-bus",
         choices=("inproc", "virtual"),
         default="inproc",
-        help="the in-process bus of --lockstep: espsim's copy-free one (default) or "
-        "python-can's virtual bus",
+        help="the in-process bus of --lockstep: espsim's copy-free one (default: "
+        "%(default)s) or python-can's virtual bus",
     )
-    parser.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
-    parser.add_argument("--seed", type=int, default=0, help="sensor noise seed (default: 0)")
     parser.add_argument(
         "--out",
         type=Path,
@@ -114,7 +96,6 @@ def build_config(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     from espsim.hil.loop.run import metrics, run_lockstep
-    from espsim.hil.report.plots import plot_run
 
     cfg = build_config(args)
     if args.lockstep:
@@ -129,6 +110,8 @@ def run(args: argparse.Namespace) -> int:
     report["log"] = str(cfg.log_path)
     json_path = out / f"{cfg.scenario.name}.json"
     if not args.no_plot:
+        from espsim.hil.report.plots import plot_run
+
         verdict = report["verdict"] or "-"
         title = (
             f"{cfg.scenario.description} — {cfg.vehicle.name}, μ {report['mu']:g}, "

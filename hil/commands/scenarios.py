@@ -6,15 +6,17 @@ import argparse
 import json
 from typing import Any
 
+DESCRIPTION = (
+    "List the packaged scenarios; any TOML file with the same keys works "
+    "wherever a scenario name does (--scenario my_test.toml)."
+)
 
-def add_subparser(subparsers: Any) -> None:
-    parser = subparsers.add_parser(
-        "scenarios",
-        help="list the scenarios",
-        description="List the packaged scenarios; any TOML file with the same keys works "
-        "wherever a scenario name does (--scenario my_test.toml).",
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``espsim scenarios``."""
+    parser.add_argument(
+        "--json", action="store_true", help="print the scenarios and manoeuvre kinds as JSON"
     )
-    parser.add_argument("--json", action="store_true")
     parser.set_defaults(func=run)
 
 

@@ -8,30 +8,28 @@ import json
 import sys
 from typing import TYPE_CHECKING, Any
 
+from espsim.hil.commands.options import add_scenario_arguments
+
 if TYPE_CHECKING:
     from espsim.hil.scenarios.scenario import Scenario
 
 
-def add_subparser(subparsers: Any) -> None:
-    parser = subparsers.add_parser(
-        "series",
-        help="the FMVSS 126 sine-with-dwell amplitude series, ESP off and on",
-        description="Run the sine with dwell from 1.5 A in 0.5 A steps up to 6.5 A or 270 deg, "
-        "whichever is greater (FMVSS 126 S7.9), left and right first, with the ESP off and on, "
-        "in lockstep; ESP off should fail somewhere, ESP on must pass everywhere.",
+DESCRIPTION = (
+    "Run the sine with dwell from 1.5 A in 0.5 A steps up to 6.5 A or 270 deg, "
+    "whichever is greater (FMVSS 126 S7.9), left and right first, with the ESP off and on, "
+    "in lockstep; ESP off should fail somewhere, ESP on must pass everywhere."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``espsim series``."""
+    add_scenario_arguments(
+        parser, scenario=False, duration=False, mu_help="road friction (default: the vehicle's)"
     )
-    parser.add_argument("--vehicle", default="sedan", metavar="NAME_OR_FILE")
-    parser.add_argument(
-        "--calibration",
-        metavar="NAME_OR_FILE",
-        help="ECU calibration (default: the one named like the vehicle)",
-    )
-    parser.add_argument("--mu", type=float, help="road friction")
     parser.add_argument(
         "--max-a", type=float, metavar="K", help="stop at K x A instead of the FMVSS limit"
     )
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run)
 
 

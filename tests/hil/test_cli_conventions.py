@@ -1,0 +1,102 @@
+"""CLI conventions: help on every option, ``--debug``, ``-v``, one ``--no-esp``, shared scenario
+arguments."""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from espsim.dbc.errors import EspsimError
+from espsim.hil.cli import COMMANDS, build_parser, main
+from espsim.hil.commands.options import DEFAULT_SCENARIO, DEFAULT_SEED, DEFAULT_VEHICLE
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    (action,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
+
+
+def test_every_option_of_every_command_has_help() -> None:
+    parser = build_parser()
+    commands = _subparsers(parser)
+    assert list(commands) == [c.name for c in COMMANDS]
+    missing = [
+        f"{name} {'/'.join(action.option_strings) or action.dest}"
+        for name, sub in [("espsim", parser), *commands.items()]
+        for action in sub._actions
+        if not isinstance(action, argparse._SubParsersAction) and not action.help
+    ]
+    assert missing == []
+    assert all(sub.description for sub in commands.values())
+
+
+def test_only_the_command_given_is_built() -> None:
+    commands = _subparsers(build_parser(only="dbc"))
+    assert {a.dest for a in commands["dbc"]._actions} >= {"signals", "json"}
+    assert [a.dest for a in commands["run"]._actions] == ["help"]  # listed, not loaded
+
+
+def test_scenario_arguments_are_the_same_wherever_they_appear() -> None:
+    commands = _subparsers(build_parser())
+    shared = ("--scenario", "--vehicle", "--calibration", "--mu", "--seed", "--duration")
+
+    def options(name: str) -> dict[str, argparse.Action]:
+        return {s: a for a in commands[name]._actions for s in a.option_strings if s in shared}
+
+    run, plant, series = options("run"), options("plant"), options("series")
+    assert set(run) == set(shared)
+    assert set(plant) == set(shared) - {"--calibration"}
+    assert set(series) == set(shared) - {"--scenario", "--duration"}
+    for other in (plant, series):
+        for option, action in other.items():
+            assert (action.default, action.type, action.metavar) == (
+                run[option].default,
+                run[option].type,
+                run[option].metavar,
+            )
+    assert run["--scenario"].default == DEFAULT_SCENARIO
+    assert run["--vehicle"].default == DEFAULT_VEHICLE
+    assert run["--seed"].default == DEFAULT_SEED
+
+
+@pytest.mark.parametrize("spelling", ["--no-esp", "--off"])
+def test_esp_off_is_no_esp_and_the_old_spelling_still_works(spelling: str) -> None:
+    parser = build_parser(only="ecu")
+    assert parser.parse_args(["ecu", spelling]).no_esp is True
+    assert parser.parse_args(["ecu"]).no_esp is False
+    assert build_parser(only="run").parse_args(["run", "--no-esp"]).no_esp is True
+
+
+def test_hidden_aliases_are_not_listed(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["ecu", "--help"])
+    text = capsys.readouterr().out
+    assert "--no-esp" in text
+    assert "--off" not in text
+
+
+def test_debug_shows_the_traceback(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["run", "--lockstep", "--scenario", "nope", "--out", str(tmp_path)]
+    assert main(argv) == 1
+    assert "no such scenario" in capsys.readouterr().err
+    with pytest.raises(EspsimError, match="no such scenario"):
+        main(["--debug", *argv])
+
+
+@pytest.mark.parametrize(("verbosity", "shown"), [(0, []), (1, ["info"]), (2, ["debug", "info"])])
+def test_verbose_adds_logging(verbosity: int, shown: list[str]) -> None:
+    code = (
+        "import logging, sys\n"
+        "from espsim.hil.cli import configure_logging\n"
+        "configure_logging(int(sys.argv[1]), 'dbc')\n"
+        "log = logging.getLogger('espsim.test')\n"
+        "log.debug('debug'); log.info('info'); log.warning('warning')\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(verbosity)], capture_output=True, text=True, check=True
+    )
+    assert done.stderr.splitlines() == [f"espsim dbc: {m}" for m in [*shown, "warning"]]
