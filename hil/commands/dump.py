@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import decimal
+import functools
 import sys
 import time
 from pathlib import Path
@@ -62,10 +64,35 @@ def format_frame(msg: can.Message, codec: Any, rx: Any, raw: bool = False) -> st
         return f"{head} :: {spec.name} undecodable ({type(exc).__name__}) [{status.value}]"
     parts = []
     for sig in spec.cantools_message.signals:
-        value = values.get(sig.name)
+        decimals = None if sig.is_float else signal_decimals(sig.scale, sig.offset)
+        value = format_value(values.get(sig.name), decimals)
         unit = f" {sig.unit}" if sig.unit else ""
         parts.append(f"{sig.name}={value}{unit}")
     return f"{head} :: {spec.name} {' '.join(parts)} [{status.value}]"
+
+
+MAX_DECIMALS = 9
+"""Decimals shown at most, for a scale with no short decimal form (such as 1/3)."""
+
+
+@functools.cache
+def signal_decimals(scale: float, offset: float = 0.0) -> int:
+    """Decimals that show a signal at its resolution (raw x ``scale`` + ``offset``): 1 for a
+    scale of 0.1, 2 for 0.05, 0 for 1 or 20."""
+
+    def places(number: float) -> int:
+        exponent = decimal.Decimal(repr(number)).normalize().as_tuple().exponent
+        return -exponent if isinstance(exponent, int) and exponent < 0 else 0
+
+    return min(MAX_DECIMALS, max(places(scale), places(offset)))
+
+
+def format_value(value: object, decimals: int | None) -> str:
+    """A decoded value as text: a float with ``decimals`` decimals (None: as it is, for an
+    IEEE float signal), anything else (integers, named values) as it is."""
+    if isinstance(value, float) and decimals is not None:
+        return f"{value:.{decimals}f}"
+    return str(value)
 
 
 def run(args: argparse.Namespace) -> int:
