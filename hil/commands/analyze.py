@@ -1,4 +1,4 @@
-"""``espsim analyze``: understeer gradient, characteristic/critical speed, poles, seed-000 plots."""
+"""``espsim analyze``: understeer gradient, characteristic or critical speed, poles, plots."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ DEFAULT_SPEEDS_KPH = (65.0, 135.0)
 
 DESCRIPTION = (
     "Understeer gradient, characteristic or critical speed and the poles of the "
-    "linear bicycle model at each speed; --plot writes the seed-000 comparison "
-    "(linear vs bilinear tires, constant steer) as PNG."
+    "linear bicycle model at each speed; --plot writes the step-steer comparison of the "
+    "vehicle (linear vs bilinear tires, constant steer) as PNG."
 )
 
 

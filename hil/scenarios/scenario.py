@@ -221,7 +221,9 @@ def _swd_eval(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle) -
 
 
 # double lane change (ISO 3888-2)
-def dlc_lanes(p: DoubleLaneChangeParams) -> tuple[list[tuple[float, float, float, float]], float]:
+def lane_change_sections(
+    p: DoubleLaneChangeParams,
+) -> tuple[list[tuple[float, float, float, float]], float]:
     """ISO 3888-2 sections as (x start, x end, centre y, half width); and the lateral offset."""
     w = p.vehicle_width_m
     width1, width3, width5 = 1.1 * w + 0.25, w + 1.0, 1.3 * w + 0.25
@@ -235,9 +237,9 @@ def dlc_lanes(p: DoubleLaneChangeParams) -> tuple[list[tuple[float, float, float
     return lanes, offset
 
 
-def dlc_path(p: DoubleLaneChangeParams) -> Callable[[float], float]:
+def lane_change_path(p: DoubleLaneChangeParams) -> Callable[[float], float]:
     """A smooth centreline through the lanes (cosine transitions in the open sections)."""
-    lanes, offset = dlc_lanes(p)
+    lanes, offset = lane_change_sections(p)
     (_, a_end, _, _), (b_start, b_end, _, _), (c_start, _, _, _) = lanes
 
     def y(x: float) -> float:
@@ -254,17 +256,19 @@ def dlc_path(p: DoubleLaneChangeParams) -> Callable[[float], float]:
     return y
 
 
-def _dlc_driver(s: Scenario, v: Vehicle) -> DriverInput:
+def _lane_change_driver(s: Scenario, v: Vehicle) -> DriverInput:
     p: DoubleLaneChangeParams = s.params
-    follower = PathFollower(dlc_path(p), v.wheelbase_m, v.body.steering_ratio, p.preview_s)
+    follower = PathFollower(lane_change_path(p), v.wheelbase_m, v.body.steering_ratio, p.preview_s)
     return DriverInput(s.name, _speed(s), s.duration_s, mu=_mu(s), follower=follower)
 
 
-def _dlc_eval(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle) -> dict[str, Any]:
+def _lane_change_eval(
+    s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle
+) -> dict[str, Any]:
     if truth is None:
         return {"verdict": None, "reason": "needs the plant's positions"}
     p: DoubleLaneChangeParams = s.params
-    lanes, _ = dlc_lanes(p)
+    lanes, _ = lane_change_sections(p)
     x, y = truth.array("x"), truth.array("y")
     centre = np.zeros_like(x)
     half = np.full_like(x, -1.0)
@@ -322,8 +326,8 @@ MANEUVERS: dict[str, Maneuver] = {
     ),
     "double-lane-change": Maneuver(
         DoubleLaneChangeParams,
-        _dlc_driver,
-        _dlc_eval,
+        _lane_change_driver,
+        _lane_change_eval,
         "ISO 3888-2 double lane change with a path-following driver",
     ),
     "split-mu-braking": Maneuver(

@@ -87,6 +87,13 @@ def test_debug_shows_the_traceback(tmp_path: Path, capsys: pytest.CaptureFixture
         main(["--debug", *argv])
 
 
+def test_help_speaks_of_vehicles_not_seed_numbers() -> None:
+    commands = _subparsers(build_parser())
+    texts = [sub.description or "" for sub in commands.values()]
+    texts += [str(a.help) for sub in commands.values() for a in sub._actions]
+    assert not [t for t in texts if "seed 0" in t.lower() or "seed-0" in t.lower()]
+
+
 @pytest.mark.parametrize(("verbosity", "shown"), [(0, []), (1, ["info"]), (2, ["debug", "info"])])
 def test_verbose_adds_logging(verbosity: int, shown: list[str]) -> None:
     code = (

@@ -149,8 +149,8 @@ def test_a_cut_short_sine_with_dwell_is_invalid_not_a_crash(seconds: float) -> N
 
 
 def test_other_cut_short_scenarios_say_why() -> None:
-    dlc = RunConfig(load_scenario("double-lane-change"), SEDAN, SEDAN_CAL, duration_s=0.5)
-    report = metrics(dlc, run_lockstep(dlc))
+    lane_change = RunConfig(load_scenario("double-lane-change"), SEDAN, SEDAN_CAL, duration_s=0.5)
+    report = metrics(lane_change, run_lockstep(lane_change))
     assert report["verdict"] == "invalid"
     assert "did not pass the last lane" in report["metrics"]["reason"]
     step = RunConfig(load_scenario("step-steer"), SEDAN, SEDAN_CAL, duration_s=0.5)
