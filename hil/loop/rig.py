@@ -15,13 +15,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import can
 
 from espsim.dbc import Codec
 from espsim.dbc.errors import ParameterError
 from espsim.ecu.calibration import Calibration, available_calibrations, load_calibration
-from espsim.ecu.node import EcuNode
 from espsim.hil.bus.gateway import Gateway, Rule, Source
 from espsim.hil.loop.lockstep import LockstepRunner, Node, open_lockstep_bus, unique_channel
 from espsim.hil.report.recorder import Recorder
@@ -31,6 +31,9 @@ from espsim.plant.driver import DriverInput
 from espsim.plant.node import PlantNode
 from espsim.plant.simulation import PlantSimulation
 from espsim.plant.vehicle import Vehicle, load_vehicle
+
+if TYPE_CHECKING:  # the ECU (numpy, scipy: 0.3 s) only where one is built, not for espsim plant
+    from espsim.ecu.node import EcuNode
 
 
 def default_calibration(vehicle: Vehicle, source: str | None = None) -> str:
@@ -135,6 +138,8 @@ def build_ecu(
     sync_on: str | None = None,
 ) -> EcuNode:
     """The ECU node on ``bus``: espsim's ESP function with ``calibration``."""
+    from espsim.ecu.node import EcuNode
+
     return EcuNode(bus, codec, calibration, enabled=esp, sync_on=sync_on)
 
 
