@@ -5,12 +5,9 @@ Separate processes — espsim's nodes, ``python -m can.logger``, ``python -m can
 ``-i socketcand -c vcan0 --bus-kwargs host=127.0.0.1 port=29536``. The channel name picks the
 bus, so one server carries many independent buses.
 
-It follows python-can's client exactly: ``< hi >`` on connect, ``< ok >`` to ``< open CH >``
-and ``< rawmode >``, each reply alone and no frame before ``rawmode`` is acknowledged; frames
-out as ``< frame ID SECONDS.MICROS HEXDATA >`` (three hex digits for standard IDs, eight for
-extended, two spaces before ``>`` for an empty frame); frames in as ``< send ID DLC B0 B1 … >``.
-A frame goes to every other client on its channel (like SocketCAN, not back to its sender).
-Classic CAN only: a DLC above 8 is a protocol error.
+It follows python-can's client exactly (the lines: :mod:`espsim.hil.bus.protocol`): each
+handshake reply alone, no frame before ``rawmode`` is acknowledged. A frame goes to every other
+client on its channel (like SocketCAN, not back to its sender).
 
 Frames are timestamped when the kernel received them (``SO_TIMESTAMPNS`` on Linux), not when
 the server got round to reading them: a server woken late by the scheduler does not shift the
@@ -20,15 +17,13 @@ the read.
 A client that sends garbage, falls behind by more than ``max_backlog`` bytes, or disconnects
 mid-frame is dropped without affecting the others. Every frame in and out is counted.
 
-Optionally (``bitrate``) the bus is modelled: frames wait for the bus, the lowest identifier
-wins arbitration, each takes its real time on the wire (stuff bits included), the bus load is
-measured, and error frames can be injected (the hit frame is retransmitted).
+Optionally (``bitrate``) the bus is modelled (:mod:`espsim.hil.bus.wire`, given the time by
+this loop): arbitration, real frame times, bus load, injected error frames.
 """
 
 from __future__ import annotations
 
 import contextlib
-import heapq
 import logging
 import random
 import selectors
@@ -40,7 +35,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from espsim.hil.bus.canbits import ERROR_FRAME_BITS, frame_bits
+from espsim.hil.bus import protocol
+from espsim.hil.bus.wire import Delivered, Wire
 
 log = logging.getLogger(__name__)
 
@@ -51,18 +47,6 @@ _SO_TIMESTAMPNS = 35 if sys.platform.startswith("linux") else None
 """Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS): a struct timespec per read, CLOCK_REALTIME."""
 _TIMESPEC = struct.Struct("@qq")
 _ANCILLARY = socket.CMSG_SPACE(_TIMESPEC.size)
-MAX_TOKEN = 256
-"""bytes: a command longer than this without its closing '>' is garbage."""
-LINE = 64
-"""bytes: every frame line is padded with spaces to a multiple of this. python-can's client
-reads 1024 bytes at a time and logs a warning for every frame a read cuts in two; with lines
-that tile 1024 exactly, a read never cuts one."""
-
-
-def _padded(text: str) -> bytes:
-    """``< … >`` padded inside, before ``>``, to a multiple of :data:`LINE` bytes."""
-    size = -(-(len(text)) // LINE) * LINE
-    return (text[:-1] + " " * (size - len(text)) + ">").encode("ascii")
 
 
 def _kernel_time(ancillary: list[tuple[int, int, bytes]]) -> float | None:
@@ -74,16 +58,12 @@ def _kernel_time(ancillary: list[tuple[int, int, bytes]]) -> float | None:
     return None
 
 
-class ProtocolError(Exception):
-    """A client broke the protocol; it is dropped."""
-
-
 @dataclass
 class Client:
     sock: socket.socket
     address: tuple[Any, ...]
     number: int
-    state: str = "hello"  # hello → open → raw
+    state: protocol.State = "hello"
     channel: str | None = None
     inbuf: bytearray = field(default_factory=bytearray)
     outbuf: bytearray = field(default_factory=bytearray)
@@ -101,54 +81,6 @@ class Client:
 class ChannelStats:
     frames_in: int = 0
     frames_out: int = 0
-    error_frames: int = 0
-    busy_s: float = 0.0
-    first_frame: float | None = None
-    last_frame: float | None = None
-
-    def load(self) -> float | None:
-        """Share of the time the modelled bus was busy, between its first and last frame."""
-        if self.first_frame is None or self.last_frame is None:
-            return None
-        span = self.last_frame - self.first_frame
-        return self.busy_s / span if span > 0 else None
-
-
-@dataclass(order=True)
-class _Pending:
-    priority: tuple[int, int, int]
-    seq: int
-    arbitration_id: int = field(compare=False)
-    extended: bool = field(compare=False)
-    data: bytes = field(compare=False)
-    sender: Client = field(compare=False)
-    queued_at: float = field(compare=False)
-
-
-class _BusModel:
-    """One channel's wire: arbitration queue, the frame on the bus, error injection."""
-
-    def __init__(self, bitrate: int, error_rate: float, rng: random.Random) -> None:
-        self.bitrate = bitrate
-        self.error_rate = error_rate
-        self.rng = rng
-        self.queue: list[_Pending] = []
-        self.current: _Pending | None = None
-        self.done_at = 0.0
-        self.forced_errors = 0
-        self.seq = 0
-
-    def push(
-        self, arbitration_id: int, extended: bool, data: bytes, sender: Client, now: float
-    ) -> None:
-        # dominant bits win: lower ID first; a standard frame beats an extended one with the
-        # same 11-bit base ID; extended frames with the same base go by their 18-bit extension
-        base = arbitration_id >> 18 if extended else arbitration_id
-        priority = (base, 1 if extended else 0, arbitration_id)
-        self.seq += 1
-        heapq.heappush(
-            self.queue, _Pending(priority, self.seq, arbitration_id, extended, data, sender, now)
-        )
 
 
 class BusServer:
@@ -177,7 +109,7 @@ class BusServer:
         self._clients: dict[int, Client] = {}
         self._numbers = 0
         self.channels: dict[str, ChannelStats] = {}
-        self._models: dict[str, _BusModel] = {}
+        self._models: dict[str, Wire[Client]] = {}
         self.dropped_clients: list[dict[str, Any]] = []
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -226,7 +158,7 @@ class BusServer:
         """Corrupt the next ``count`` frames on ``channel`` (bus model only): each becomes an
         error frame and is sent again."""
         with self._lock:
-            self._model(channel).forced_errors += count
+            self._model(channel).inject_errors(count)
 
     def stats(self) -> dict[str, Any]:
         """Frames in and out per channel and per client, bus load, dropped clients."""
@@ -234,13 +166,14 @@ class BusServer:
             return self._stats()
 
     def _stats(self) -> dict[str, Any]:
+        wires = {name: model.stats for name, model in self._models.items()}
         return {
             "channels": {
                 name: {
                     "frames_in": c.frames_in,
                     "frames_out": c.frames_out,
-                    "error_frames": c.error_frames,
-                    "bus_load": c.load(),
+                    "error_frames": wires[name].error_frames if name in wires else 0,
+                    "bus_load": wires[name].load() if name in wires else None,
                 }
                 for name, c in self.channels.items()
             },
@@ -291,10 +224,8 @@ class BusServer:
         if not self._models:
             return 0.5
         now = time.time()
-        due = [m.done_at - now for m in self._models.values() if m.current is not None]
-        if any(m.queue and m.current is None for m in self._models.values()):
-            return 0.0
-        return max(0.0, min(due)) if due else 0.5
+        waits = [w for m in self._models.values() if (w := m.wait(now)) is not None]
+        return max(0.0, min(waits)) if waits else 0.5
 
     def _accept(self) -> None:
         try:
@@ -310,7 +241,7 @@ class BusServer:
         client = Client(sock, address, self._numbers)
         self._clients[client.number] = client
         self._selector.register(sock, selectors.EVENT_READ, client)
-        self._reply(client, b"< hi >")
+        self._reply(client, protocol.HI)
         log.info("%s connected", client.name)
 
     def _read(self, client: Client) -> None:
@@ -335,7 +266,7 @@ class BusServer:
         received = _kernel_time(ancillary)
         try:
             self._parse(client, time.time() if received is None else received)
-        except ProtocolError as exc:
+        except protocol.ProtocolError as exc:
             self._drop(client, str(exc))
 
     def _parse(self, client: Client, now: float) -> None:
@@ -343,64 +274,34 @@ class BusServer:
         buf = client.inbuf
         pos = 0
         while True:
-            start = buf.find(b"<", pos)
-            if start == -1:
-                if buf[pos:].strip():
-                    raise ProtocolError(f"garbage outside < >: {bytes(buf[pos : pos + 40])!r}")
-                pos = len(buf)
+            words, pos = protocol.next_command(buf, pos)
+            if words is None:
                 break
-            if buf[pos:start].strip():
-                raise ProtocolError(f"garbage outside < >: {bytes(buf[pos:start][:40])!r}")
-            end = buf.find(b">", start)
-            if end == -1:
-                if len(buf) - start > MAX_TOKEN:
-                    raise ProtocolError("command without its closing '>'")
-                pos = start
-                break
-            self._command(client, bytes(buf[start + 1 : end]).split(), now)
-            pos = end + 1
+            self._command(client, words, now)
         del buf[:pos]
 
     def _command(self, client: Client, words: list[bytes], now: float) -> None:
-        if not words:
-            raise ProtocolError("empty command")
-        verb = words[0]
-        if client.state == "raw" and verb == b"send":
-            self._frame_in(client, words, now)
-        elif verb == b"open" and client.state == "hello" and len(words) == 2:
-            client.channel = words[1].decode("ascii", "replace")
+        command = protocol.parse_command(words, client.state)
+        if isinstance(command, protocol.Open):
+            client.channel = command.channel
             client.state = "open"
             self.channels.setdefault(client.channel, ChannelStats())
-            self._reply(client, b"< ok >")
-        elif verb == b"rawmode" and client.state in ("open", "raw") and len(words) == 1:
+            self._reply(client, protocol.OK)
+        elif isinstance(command, protocol.RawMode):
             client.state = "raw"
-            self._reply(client, b"< ok >")
-        elif verb == b"echo" and len(words) == 1:
-            self._reply(client, b"< echo >")
+            self._reply(client, protocol.OK)
+        elif isinstance(command, protocol.Echo):
+            self._reply(client, protocol.ECHO)
         else:
-            text = b" ".join(words).decode("ascii", "replace")[:60]
-            raise ProtocolError(f"unexpected command '< {text} >' in state {client.state}")
-
-    def _frame_in(self, client: Client, words: list[bytes], now: float) -> None:
-        try:
-            ident = words[1]
-            arbitration_id = int(ident, 16)
-            dlc = int(words[2], 16)
-            data = bytes(int(b, 16) for b in words[3:])
-        except (IndexError, ValueError):
-            raise ProtocolError("malformed send command") from None
-        extended = len(ident) != 3
-        limit = 0x1FFFFFFF if extended else 0x7FF
-        if arbitration_id > limit or not 0 <= dlc <= 8 or len(data) != dlc:
-            raise ProtocolError(f"invalid frame {ident!r} dlc {dlc} with {len(data)} bytes")
-        client.frames_in += 1
-        assert client.channel is not None
-        stats = self.channels[client.channel]
-        stats.frames_in += 1
-        if self.bitrate:
-            self._model(client.channel).push(arbitration_id, extended, data, client, now)
-        else:
-            self._deliver(client.channel, client, arbitration_id, extended, data, now)
+            client.frames_in += 1
+            assert client.channel is not None
+            stats = self.channels[client.channel]
+            stats.frames_in += 1
+            ident, extended, data = command.arbitration_id, command.extended, command.data
+            if self.bitrate:
+                self._model(client.channel).push(ident, extended, data, client, now)
+            else:
+                self._deliver(client.channel, client, ident, extended, data, now)
 
     def _deliver(
         self,
@@ -411,8 +312,7 @@ class BusServer:
         data: bytes,
         stamp: float,
     ) -> None:
-        ident = f"{arbitration_id:08X}" if extended else f"{arbitration_id:03X}"
-        line = _padded(f"< frame {ident} {stamp:.6f} {data.hex().upper()} >")
+        line = protocol.format_frame(arbitration_id, extended, data, stamp)
         stats = self.channels[channel]
         for other in self._clients.values():
             if other is not sender and other.state == "raw" and other.channel == channel:
@@ -421,69 +321,37 @@ class BusServer:
                 stats.frames_out += 1
 
     def _deliver_error(self, channel: str, stamp: float) -> None:
-        line = _padded(f"< error 20000004 {stamp:.6f} >")
+        line = protocol.format_error(stamp)
         for other in self._clients.values():
             if other.state == "raw" and other.channel == channel:
                 other.outbuf += line
 
     # -- the modelled wire --------------------------------------------------------------------
-    def _model(self, channel: str) -> _BusModel:
+    def _model(self, channel: str) -> Wire[Client]:
         model = self._models.get(channel)
         if model is None:
             if not self.bitrate:
                 raise ValueError("error injection needs the bus model (a bitrate)")
-            model = _BusModel(self.bitrate, self.error_rate, self._rng)
+            model = Wire[Client](self.bitrate, self.error_rate, self._rng)
             self._models[channel] = model
             self.channels.setdefault(channel, ChannelStats())
         return model
 
     def _advance_models(self, now: float) -> None:
         for channel, model in self._models.items():
-            stats = self.channels[channel]
-            while True:
-                if model.current is not None:
-                    if now < model.done_at:
-                        break
-                    frame = model.current
-                    model.current = None
-                    hit = model.forced_errors > 0 or (
-                        model.error_rate > 0 and model.rng.random() < model.error_rate
-                    )
-                    if hit:
-                        if model.forced_errors:
-                            model.forced_errors -= 1
-                        stats.error_frames += 1
-                        error_time = ERROR_FRAME_BITS / model.bitrate
-                        stats.busy_s += error_time
-                        self._deliver_error(channel, model.done_at)
-                        # automatic retransmission: back into arbitration after the error frame
-                        heapq.heappush(model.queue, frame)
-                        model.done_at += error_time
-                        continue
+            for event in model.advance(now):
+                if isinstance(event, Delivered):
+                    frame = event.frame
                     self._deliver(
                         channel,
                         frame.sender,
                         frame.arbitration_id,
                         frame.extended,
                         frame.data,
-                        model.done_at,
+                        event.at,
                     )
-                    stats.last_frame = model.done_at
-                if not model.queue:
-                    break
-                frame = heapq.heappop(model.queue)
-                start = max(model.done_at, frame.queued_at)
-                if start > now:
-                    heapq.heappush(model.queue, frame)
-                    break
-                duration = frame_bits(frame.arbitration_id, frame.data, frame.extended) / (
-                    model.bitrate
-                )
-                if stats.first_frame is None:
-                    stats.first_frame = start
-                stats.busy_s += duration
-                model.current = frame
-                model.done_at = start + duration
+                else:
+                    self._deliver_error(channel, event.at)
 
     # -- output -------------------------------------------------------------------------------
     def _reply(self, client: Client, text: bytes) -> None:

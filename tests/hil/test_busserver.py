@@ -226,9 +226,10 @@ def test_binding_another_address_warns(caplog: pytest.LogCaptureFixture) -> None
 
 
 def test_bus_model_times_arbitration_and_load() -> None:
+    """End to end through the server; the model itself on a stepped clock: test_bus_wire.py."""
     bitrate = 500_000
     with BusServer(port=0, bitrate=bitrate) as srv:
-        a, b = _client(srv), _client(srv)
+        b = _client(srv)
         raw = _raw(srv)
         try:
             _handshake(raw)
@@ -242,25 +243,11 @@ def test_bus_model_times_arbitration_and_load() -> None:
             for gap, msg in zip(gaps, got[1:], strict=True):
                 bits = frame_bits(msg.arbitration_id, bytes(msg.data))  # type: ignore[union-attr]
                 assert gap == pytest.approx(bits / bitrate, abs=2e-6)
-            n = 2000
-            start = time.time()
-            for i in range(n):
-                a.send(
-                    can.Message(
-                        arbitration_id=0x0B0, data=bytes([i % 256] * 8), is_extended_id=False
-                    )
-                )
-            count = 0
-            while count < n and b.recv(3.0) is not None:
-                count += 1
-            elapsed = time.time() - start
-            assert count == n
-            assert elapsed >= n * 111 / bitrate * 0.95  # never faster than the wire
             load = srv.stats()["channels"]["vcan0"]["bus_load"]
-            assert load is not None and 0.5 < load <= 1.0
+            # back to back from the first to the last (epoch times: microsecond rounding)
+            assert load == pytest.approx(1.0, rel=1e-3)
         finally:
             raw.close()
-            a.shutdown()
             b.shutdown()
 
 
@@ -277,22 +264,6 @@ def test_injected_error_frame_and_retransmission() -> None:
         finally:
             a.shutdown()
             b.shutdown()
-
-
-def test_arbitration_order_of_standard_and_extended_frames() -> None:
-    """Lowest ID first; a standard frame beats extended ones with its 11-bit base, and those
-    go by their full 29-bit identifier, not by arrival."""
-    import heapq
-    import random
-
-    from espsim.hil.bus.server import _BusModel
-
-    model = _BusModel(500_000, 0.0, random.Random(0))
-    arrivals = [(0x12345678, True), (0x123FFFFF, True), (0x48D, False), (0x12340000, True)]
-    for frame_id, extended in arrivals:
-        model.push(frame_id, extended, b"", None, 0.0)  # type: ignore[arg-type]
-    order = [heapq.heappop(model.queue).arbitration_id for _ in arrivals]
-    assert order == [0x48D, 0x12340000, 0x12345678, 0x123FFFFF]
 
 
 def test_espsim_opens_socketcand_buses_with_nagle_off(server: BusServer) -> None:
