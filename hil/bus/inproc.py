@@ -5,6 +5,11 @@ python-can's ``virtual`` bus deep-copies every frame for every receiver and goes
 (rules that alter one build a new ``can.Message``), so this bus hands the same object to every
 other bus on the channel through a ``deque``. Like SocketCAN, a sender does not receive its own
 frames. Every frame is still encoded and checked by the codec.
+
+python-can's filters (``can_filters``, ``set_filters``) apply: with filters set, ``recv`` is
+python-can's own, around :meth:`InProcessBus._recv_internal`, as in python-can's backends.
+Without filters it takes the frame straight from the queue: going through ``BusABC.recv`` cost
+16 % of a compiled 30 s lockstep run (CPU, median of 15 paired runs), for nothing to filter.
 """
 
 from __future__ import annotations
@@ -37,9 +42,22 @@ class InProcessBus(can.BusABC):
                 peer._queue.append(msg)
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        """The next frame or None at once (a lockstep bus never waits)."""
+        """The next frame that passes the filters, or None at once (a lockstep bus never waits,
+        whatever ``timeout``)."""
+        if self._filters is None:  # the fast path: nothing to filter
+            queue = self._queue
+            return queue.popleft() if queue else None
+        return super().recv(0.0)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        """The next queued frame that passes the filters, those before it that do not dropped;
+        None when the queue runs out. Filtered here, so ``True``."""
         queue = self._queue
-        return queue.popleft() if queue else None
+        while queue:
+            msg = queue.popleft()
+            if self._matches_filters(msg):
+                return msg, True
+        return None, True
 
     def shutdown(self) -> None:
         if self._open:
