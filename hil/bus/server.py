@@ -15,10 +15,11 @@ times in the logs, and the jitter measured from them is the senders'. Elsewhere,
 the read.
 
 A client that sends garbage, falls behind by more than ``max_backlog`` bytes, or disconnects
-mid-frame is dropped without affecting the others. Every frame in and out is counted.
+mid-frame is dropped without affecting the others. Every frame in and out is counted; ``taps``
+see each frame delivered (:mod:`espsim.hil.bus.tap` records them).
 
-Optionally (``bitrate``) the bus is modelled (:mod:`espsim.hil.bus.wire`, given the time by
-this loop): arbitration, real frame times, bus load, injected error frames.
+With ``bitrate`` the bus is modelled (:mod:`espsim.hil.bus.wire`, given the time by this
+loop): arbitration, real frame times, bus load, injected error frames.
 """
 
 from __future__ import annotations
@@ -28,14 +29,13 @@ import logging
 import random
 import selectors
 import socket
-import struct
-import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from espsim.hil.bus import protocol
+from espsim.hil.bus import kernel_time, protocol
 from espsim.hil.bus.wire import Delivered, Wire
 
 log = logging.getLogger(__name__)
@@ -43,19 +43,7 @@ log = logging.getLogger(__name__)
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 29536
 _QUICKACK: int | None = getattr(socket, "TCP_QUICKACK", None)
-_SO_TIMESTAMPNS = 35 if sys.platform.startswith("linux") else None
-"""Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS): a struct timespec per read, CLOCK_REALTIME."""
-_TIMESPEC = struct.Struct("@qq")
-_ANCILLARY = socket.CMSG_SPACE(_TIMESPEC.size)
-
-
-def _kernel_time(ancillary: list[tuple[int, int, bytes]]) -> float | None:
-    """The SCM_TIMESTAMPNS of a ``recvmsg`` (s since the epoch), None without one."""
-    for level, kind, data in ancillary:
-        if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
-            seconds, nanoseconds = _TIMESPEC.unpack_from(data)
-            return float(seconds + nanoseconds * 1e-9)
-    return None
+Tap = Callable[[str, int, bool, bytes, float], None]
 
 
 @dataclass
@@ -111,6 +99,8 @@ class BusServer:
         self.channels: dict[str, ChannelStats] = {}
         self._models: dict[str, Wire[Client]] = {}
         self.dropped_clients: list[dict[str, Any]] = []
+        self.taps: list[Tap] = []
+        """Called with (channel, id, extended, data, time) for every frame delivered."""
         self._stop = threading.Event()
         self._lock = threading.Lock()
         """Held while the server thread handles events, and by calls from other threads
@@ -234,9 +224,7 @@ class BusServer:
             return
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        if _SO_TIMESTAMPNS is not None:
-            with contextlib.suppress(OSError):
-                sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+        kernel_time.enable(sock)
         self._numbers += 1
         client = Client(sock, address, self._numbers)
         self._clients[client.number] = client
@@ -246,7 +234,7 @@ class BusServer:
 
     def _read(self, client: Client) -> None:
         try:
-            chunk, ancillary, _, _ = client.sock.recvmsg(65536, _ANCILLARY)
+            chunk, ancillary, _, _ = client.sock.recvmsg(65536, kernel_time.ANCILLARY_SIZE)
         except (BlockingIOError, InterruptedError):
             return
         except ConnectionResetError:  # closed with frames still unread: a normal goodbye
@@ -263,7 +251,7 @@ class BusServer:
             with contextlib.suppress(OSError):
                 client.sock.setsockopt(socket.IPPROTO_TCP, _QUICKACK, 1)
         client.inbuf += chunk
-        received = _kernel_time(ancillary)
+        received = kernel_time.of(ancillary)
         try:
             self._parse(client, time.time() if received is None else received)
         except protocol.ProtocolError as exc:
@@ -313,6 +301,8 @@ class BusServer:
         stamp: float,
     ) -> None:
         line = protocol.format_frame(arbitration_id, extended, data, stamp)
+        for tap in self.taps:
+            tap(channel, arbitration_id, extended, data, stamp)
         stats = self.channels[channel]
         for other in self._clients.values():
             if other is not sender and other.state == "raw" and other.channel == channel:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from espsim.hil.commands.options import DEFAULT_SEED
 
@@ -47,6 +48,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="seed of the error injection (default: %(default)s)",
     )
     parser.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE",
+        help="write every frame of one channel to FILE as the server delivers it (python-can "
+        "writer by extension: .log candump, .asc, .blf, ...); the channel is --record-channel",
+    )
+    parser.add_argument(
+        "--record-channel",
+        default="vcan0",
+        metavar="NAME",
+        help="the channel --record writes (default: %(default)s)",
+    )
+    parser.add_argument(
         "--stats-interval",
         type=float,
         default=0.0,
@@ -67,6 +81,15 @@ def run(args: argparse.Namespace) -> int:
     server = BusServer(
         args.host, args.port, bitrate=args.bitrate, error_rate=args.error_rate, seed=args.seed
     )
+    tap = None
+    if args.record is not None:
+        from espsim.hil.bus.tap import FrameTap
+        from espsim.hil.report.recorder import open_log
+
+        writer = open_log(args.record)
+        assert writer is not None
+        tap = FrameTap(args.record_channel, writer)
+        server.taps.append(tap)
     print(
         f"espsim bus listening on {server.host}:{server.port}"
         + (f", bus model at {args.bitrate} bit/s" if args.bitrate else ""),
@@ -81,5 +104,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         stats = server.stats()
         server.stop()
+        if tap is not None:
+            tap.stop()
+            stats["recorded_frames"] = tap.frames
         print(json.dumps({"final": stats}), file=sys.stderr, flush=True)
     return 0

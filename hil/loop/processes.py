@@ -237,28 +237,41 @@ def _recording(
         bus.shutdown()
 
 
+def _replay(path: Path, trace: Trace, writer: can.Listener | None) -> None:
+    """The bus server's recording (candump log) into the trace and the user's log."""
+    for msg in can.LogReader(str(path)):
+        trace.on_frame(msg, msg.timestamp)
+        if writer is not None:
+            writer.on_message_received(msg)
+
+
 def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
     """Bus server (unless ``bus`` is given), ECU and plant as processes, in real time."""
     codec = Codec()
     trace = Trace(codec)
     children: list[Child] = []
+    in_server = bus is None  # our own bus server records: no recording client in this process
     with tempfile.TemporaryDirectory(prefix="espsim-run-") as tmp:
         work = Path(tmp)
+        recorded = work / "bus.log"
         writer = open_log(cfg.log_path)
         try:
             if bus is None:
-                server = Child("bus", ["bus", "--port", "0"], work)
+                channel = f"espsim-{os.getpid()}"
+                record = ["--record", str(recorded), "--record-channel", channel]
+                server = Child("bus", ["bus", "--port", "0", *record], work)
                 children.append(server)
                 line = server.wait_line("espsim bus listening on ")
                 host, port = line.split(" on ", 1)[1].split(",")[0].rsplit(":", 1)
                 bus = {
                     "interface": "socketcand",
-                    "channel": f"espsim-{os.getpid()}",
+                    "channel": channel,
                     "host": host,
                     "port": int(port),
                 }
             bus = low_latency(bus)
-            with _recording(bus, trace, writer):
+            recording = contextlib.nullcontext() if in_server else _recording(bus, trace, writer)
+            with recording:
                 plant = Child(
                     "plant",
                     plant_arguments(
@@ -310,6 +323,8 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
             for child in reversed(children):
                 child.stop()
                 child.keep_stderr(cfg.log_path)
+            if in_server and recorded.exists():  # also after a failure: the frames until then
+                _replay(recorded, trace, writer)
             if writer is not None:
                 writer.stop()
         bus_stats = _final_stats(work / "bus.stderr.txt")
