@@ -13,7 +13,7 @@ as ``< send ID DLC B0 B1 … >`` (hex). Classic CAN only: a DLC above 8 is a pro
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 MAX_TOKEN = 256
 """bytes: a command longer than this without its closing '>' is garbage."""
@@ -57,8 +57,7 @@ class Echo:
     """``< echo >``: a keep-alive, answered with ``< echo >``."""
 
 
-@dataclass(frozen=True)
-class Send:
+class Send(NamedTuple):  # a tuple: one is made per frame (3x faster than a frozen dataclass)
     """``< send ID DLC B0 … >``: a frame for every other client on the channel."""
 
     arbitration_id: int

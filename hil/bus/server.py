@@ -270,7 +270,16 @@ class BusServer:
 
     def _command(self, client: Client, words: list[bytes], now: float) -> None:
         command = protocol.parse_command(words, client.state)
-        if isinstance(command, protocol.Open):
+        if type(command) is protocol.Send:  # the hot path: a frame
+            client.frames_in += 1
+            assert client.channel is not None
+            self.channels[client.channel].frames_in += 1
+            ident, extended, data = command
+            if self.bitrate:
+                self._model(client.channel).push(ident, extended, data, client, now)
+            else:
+                self._deliver(client.channel, client, ident, extended, data, now)
+        elif isinstance(command, protocol.Open):
             client.channel = command.channel
             client.state = "open"
             self.channels.setdefault(client.channel, ChannelStats())
@@ -280,16 +289,6 @@ class BusServer:
             self._reply(client, protocol.OK)
         elif isinstance(command, protocol.Echo):
             self._reply(client, protocol.ECHO)
-        else:
-            client.frames_in += 1
-            assert client.channel is not None
-            stats = self.channels[client.channel]
-            stats.frames_in += 1
-            ident, extended, data = command.arbitration_id, command.extended, command.data
-            if self.bitrate:
-                self._model(client.channel).push(ident, extended, data, client, now)
-            else:
-                self._deliver(client.channel, client, ident, extended, data, now)
 
     def _deliver(
         self,
