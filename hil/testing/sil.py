@@ -80,6 +80,22 @@ class SilRig(Protocol):
         """What is still running after :meth:`stop` (for the fixture's leak check)."""
 
 
+class RigParts:
+    """What every :class:`SilRig` carries from the start: its configuration, bus channel name,
+    codec, fault injector and trace; the test's bus and the gateway once started."""
+
+    def __init__(self, config: SilConfig, channel: str | None = None) -> None:
+        from espsim.hil.loop.lockstep import unique_channel
+
+        self.config = config
+        self.channel = channel or unique_channel("sil")
+        self.codec = Codec()
+        self.injector = FaultInjector(self.codec, seed=config.seed)
+        self.trace = Trace(self.codec)
+        self.can_bus: can.BusABC | None = None
+        self.gateway: Gateway | None = None
+
+
 def make_rig(config: SilConfig, channel: str | None = None) -> SilRig:
     """The rig for ``config.mode``: ``lockstep`` (in this process) or ``processes``."""
     if config.mode == "lockstep":

@@ -9,18 +9,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import can
-
-from espsim.dbc import Codec
 from espsim.ecu.diagnostics import DtcMemory
 from espsim.ecu.node import EcuNode
-from espsim.hil.bus.gateway import Gateway
-from espsim.hil.loop.lockstep import unique_channel
 from espsim.hil.loop.rig import LockstepRig, Setup, resolve
-from espsim.hil.report.trace import Trace
 from espsim.hil.scenarios.scenario import Scenario
-from espsim.hil.testing.faults import FaultInjector
-from espsim.hil.testing.sil import SilConfig
+from espsim.hil.testing.sil import RigParts, SilConfig
 from espsim.plant.node import PlantNode
 from espsim.plant.simulation import PlantSimulation
 from espsim.plant.vehicle import Vehicle
@@ -28,17 +21,11 @@ from espsim.plant.vehicle import Vehicle
 STEP_S = 0.001
 
 
-class LockstepSilRig:
+class LockstepSilRig(RigParts):
     """A :class:`~espsim.hil.testing.sil.SilRig` on a :class:`LockstepRig`, built on start."""
 
     def __init__(self, config: SilConfig, channel: str | None = None) -> None:
-        self.config = config
-        self.channel = channel or unique_channel("sil")
-        self.codec = Codec()
-        self.injector = FaultInjector(self.codec, seed=config.seed)
-        self.trace = Trace(self.codec)
-        self.can_bus: can.BusABC | None = None
-        self.gateway: Gateway | None = None
+        super().__init__(config, channel)
         self.plant: PlantNode | None = None
         self.ecu: EcuNode | None = None
         self._rig: LockstepRig | None = None

@@ -18,34 +18,24 @@ from typing import Any
 
 import can
 
-from espsim.dbc import Codec
 from espsim.ecu.diagnostics import DtcMemory
 from espsim.hil.bus.gateway import Gateway
 from espsim.hil.bus.opening import low_latency
 from espsim.hil.bus.server import BusServer
-from espsim.hil.loop.lockstep import unique_channel
 from espsim.hil.loop.processes import Child, ecu_arguments, plant_arguments
 from espsim.hil.loop.rig import default_calibration
 from espsim.hil.report.recorder import Recorder
-from espsim.hil.report.trace import Trace
-from espsim.hil.testing.faults import FaultInjector
-from espsim.hil.testing.sil import SilConfig
+from espsim.hil.testing.sil import RigParts, SilConfig
 from espsim.plant.vehicle import load_vehicle
 
 TICK_S = 0.001
 
 
-class ProcessSilRig:
+class ProcessSilRig(RigParts):
     """The plant and the ECU as separate OS processes on an in-thread bus server."""
 
     def __init__(self, config: SilConfig, channel: str | None = None) -> None:
-        self.config = config
-        self.channel = channel or unique_channel("sil")
-        self.codec = Codec()
-        self.injector = FaultInjector(self.codec, seed=config.seed)
-        self.trace = Trace(self.codec)
-        self.can_bus: can.BusABC | None = None
-        self.gateway: Gateway | None = None
+        super().__init__(config, channel)
         self._buses: list[can.BusABC] = []
         self._started = False
         self.children: dict[str, Child] = {}
