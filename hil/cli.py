@@ -7,11 +7,12 @@ command's start-up pays for what that command uses and nothing else.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, NamedTuple
 
 from espsim.dbc.errors import EspsimError
@@ -104,14 +105,17 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument(
         "--debug",
         action="store_true",
-        help="show the traceback of an error instead of its one-line message",
+        default=os.environ.get(DEBUG_VARIABLE, "") not in ("", "0"),
+        help="show the traceback of an error instead of its one-line message (also in the "
+        f"processes espsim starts; {DEBUG_VARIABLE}=1 sets it)",
     )
     parser.add_argument(
         "-v",
         "--verbose",
         action="count",
-        default=0,
-        help="more logging: -v information, -vv debugging (default: warnings only)",
+        default=_verbosity_from_environment(),
+        help="more logging: -v information, -vv debugging (default: warnings only; also in "
+        f"the processes espsim starts; {VERBOSE_VARIABLE}=N sets it)",
     )
     subparsers = parser.add_subparsers(title="commands", metavar="COMMAND", required=True)
     for command in COMMANDS:
@@ -144,6 +148,33 @@ def one_blas_thread() -> None:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
+DEBUG_VARIABLE = "ESPSIM_DEBUG"
+VERBOSE_VARIABLE = "ESPSIM_VERBOSE"
+
+
+def _verbosity_from_environment() -> int:
+    value = os.environ.get(VERBOSE_VARIABLE, "0").strip() or "0"
+    return int(value) if value.isdigit() else 0
+
+
+@contextlib.contextmanager
+def passed_on_to_children(args: argparse.Namespace) -> Iterator[None]:
+    """While a command runs, ``--debug`` and ``-v`` reach the plant, ECU and bus-server
+    processes it starts (they inherit the environment); restored afterwards."""
+    wanted = {DEBUG_VARIABLE: "1" if args.debug else None}
+    wanted[VERBOSE_VARIABLE] = str(args.verbose) if args.verbose else None
+    before = {name: os.environ.get(name) for name in wanted}
+    os.environ.update({name: value for name, value in wanted.items() if value is not None})
+    try:
+        yield
+    finally:
+        for name, value in before.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``espsim`` console script; returns the exit code."""
     one_blas_thread()
@@ -153,7 +184,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     configure_logging(args.verbose, command)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
-        return func(args)
+        with passed_on_to_children(args):
+            return func(args)
     except EspsimError as exc:
         if args.debug:
             raise

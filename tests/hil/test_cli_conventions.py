@@ -107,3 +107,24 @@ def test_verbose_adds_logging(verbosity: int, shown: list[str]) -> None:
         [sys.executable, "-c", code, str(verbosity)], capture_output=True, text=True, check=True
     )
     assert done.stderr.splitlines() == [f"espsim dbc: {m}" for m in [*shown, "warning"]]
+
+
+def test_debug_and_verbosity_reach_the_processes_a_command_starts(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Children inherit them through the environment, only while the command runs."""
+    import argparse
+    import os
+
+    from espsim.hil.cli import DEBUG_VARIABLE, VERBOSE_VARIABLE, passed_on_to_children
+
+    monkeypatch.delenv(DEBUG_VARIABLE, raising=False)
+    monkeypatch.setenv(VERBOSE_VARIABLE, "0")
+    with passed_on_to_children(argparse.Namespace(debug=True, verbose=2)):
+        assert os.environ[DEBUG_VARIABLE] == "1"
+        assert os.environ[VERBOSE_VARIABLE] == "2"
+        child = build_parser(only="dbc").parse_args(["dbc"])  # what a child's parser reads
+        assert (child.debug, child.verbose) == (True, 2)
+    assert DEBUG_VARIABLE not in os.environ
+    assert os.environ[VERBOSE_VARIABLE] == "0"
+    assert build_parser(only="dbc").parse_args(["dbc"]).debug is False
