@@ -16,6 +16,10 @@ class LogFormatError(EspsimError, ValueError):
     """No python-can writer for the log file's extension (or its library is missing)."""
 
 
+class LogWriteError(EspsimError, OSError):
+    """The log file cannot be created where it was asked for."""
+
+
 class Recorder:
     """A bus listener: decodes into a :class:`Trace` and writes a python-can log."""
 
@@ -60,10 +64,12 @@ def open_log(path: Path | None) -> can.Listener | None:
     """A python-can writer chosen by extension (.log = candump -L, .asc, .blf, .mf4, ...)."""
     if path is None:
         return None
-    path.parent.mkdir(parents=True, exist_ok=True)
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         return can.Logger(str(path))
     except NotImplementedError as exc:  # e.g. .mf4 without asammdf
         raise LogFormatError(f"{path}: {exc} (pip install 'espsim[mf4]')") from None
     except ValueError as exc:  # an extension python-can has no writer for
         raise LogFormatError(f"{path}: {exc}") from None
+    except OSError as exc:  # a folder that cannot be made, no permission, ...
+        raise LogWriteError(f"{path}: cannot write the log: {exc.strerror or exc}") from None

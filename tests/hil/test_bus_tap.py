@@ -52,3 +52,14 @@ def test_a_tap_records_its_channel_as_the_clients_receive_it(tmp_path: Path) -> 
     assert [(m.arbitration_id, m.is_extended_id, bytes(m.data)) for m in recorded] == key
     # the clients' time (microseconds on the wire) is the recording's
     assert [round(m.timestamp, 6) for m in got] == [round(m.timestamp, 6) for m in recorded]  # type: ignore[union-attr]
+
+
+def test_a_log_that_cannot_be_written_is_a_clear_error(tmp_path: Path) -> None:
+    import pytest
+
+    from espsim.dbc.errors import EspsimError
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(EspsimError, match="cannot write the log"):
+        open_log(blocker / "run.log")
