@@ -16,8 +16,9 @@ class LogFormatError(EspsimError, ValueError):
     """No python-can writer for the log file's extension (or its library is missing)."""
 
 
-class LogWriteError(EspsimError, OSError):
-    """The log file cannot be created where it was asked for."""
+class LogWriteError(EspsimError, ValueError):
+    """The log file cannot be created where it was asked for (a bad --log/--record path; not
+    an OSError: the compiled EspsimError cannot share OSError's instance layout)."""
 
 
 class Recorder:
