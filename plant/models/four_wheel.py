@@ -1,7 +1,8 @@
 """The ``four-wheel`` model: planar body (vx, vy, r), four spinning wheels, world pose.
 
 Per wheel: slip angle (front wheels steered by δ), longitudinal slip, load from the static
-split plus longitudinal (m·ax·h/L) and lateral (m·ay·h/t_w) transfer, a pure-slip force in each
+split plus longitudinal (m·ax·h/L) and lateral (m·ay·h/t_w) transfer (summing to m·g also when a
+wheel lifts: :meth:`FourWheel.loads`), a pure-slip force in each
 direction (longitudinal: slip stiffness × load; lateral: bilinear or Magic Formula) and the
 friction circle √(Fx² + Fy²) ≤ μ·Fz. The accelerations of the previous step set the load
 transfer (a 1 ms lag instead of an algebraic loop).
@@ -44,6 +45,25 @@ class WheelForces(NamedTuple):
     slip_angle: Wheels
     slip_ratio: Wheels
     mu: Wheels
+
+
+def _lift(front: float, rear: float, lat_f: float, lat_r: float) -> tuple[float, float]:
+    """Lateral transfer per wheel (N) of each axle once an inner wheel lifts: an axle carries
+    at most its own load (``front``/``rear`` per wheel), the excess moves to the other axle
+    (equal tracks), and beyond both the car is on two wheels (the roll moment unbalanced)."""
+    excess = 0.0
+    if abs(lat_f) > front:
+        excess += abs(lat_f) - front
+        lat_f = math.copysign(front, lat_f)
+    if abs(lat_r) > rear:
+        excess += abs(lat_r) - rear
+        lat_r = math.copysign(rear, lat_r)
+    direction = 1.0 if (lat_f + lat_r) >= 0.0 else -1.0
+    room_f, room_r = front - abs(lat_f), rear - abs(lat_r)
+    move = min(excess, room_f)
+    lat_f += direction * move
+    lat_r += direction * min(excess - move, room_r)
+    return lat_f, lat_r
 
 
 class FourWheel:
@@ -91,17 +111,24 @@ class FourWheel:
 
     # -- tire forces -----------------------------------------------------------------------
     def loads(self, ax: float, ay: float) -> Wheels:
-        """Wheel loads with longitudinal and lateral transfer, N (never negative)."""
+        """Wheel loads with longitudinal and lateral transfer, N: never negative, and always
+        summing to m·g. A wheel that would carry less than nothing lifts: the axle's lateral
+        transfer stops at its whole load (inner wheel 0) and the rest of the roll moment goes
+        to the other axle; an axle lifted by braking or accelerating gives its load to the
+        other one. Until a wheel lifts, the plain transfer terms (bit for bit as before)."""
+        f0, _, r0, _ = self.static_fz
         lon = self.long_transfer * ax
+        front = f0 - lon  # per wheel of the axle
+        rear = r0 + lon
+        if front < 0.0:  # the front axle lifts (hard acceleration): all on the rear
+            rear, front = rear + front, 0.0
+        elif rear < 0.0:  # the rear axle lifts (hard braking): all on the front
+            front, rear = front + rear, 0.0
         lat_f = self.lat_transfer[0] * ay
         lat_r = self.lat_transfer[1] * ay
-        f0, _, r0, _ = self.static_fz
-        return (
-            max(0.0, f0 - lon - lat_f),
-            max(0.0, f0 - lon + lat_f),
-            max(0.0, r0 + lon - lat_r),
-            max(0.0, r0 + lon + lat_r),
-        )
+        if abs(lat_f) > front or abs(lat_r) > rear:
+            lat_f, lat_r = _lift(front, rear, lat_f, lat_r)
+        return front - lat_f, front + lat_f, rear - lat_r, rear + lat_r
 
     def forces(self, s: VehicleState, u: Inputs) -> WheelForces:
         """Loads, slips and tire forces (wheel frame) at state ``s`` — for checks and plots."""
