@@ -8,6 +8,7 @@ A bad frame never raises here: the codec counts and drops it.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import can
 
@@ -70,6 +71,8 @@ class PlantNode:
             sensor("HCU_BrakePressure", f"HCU_Pressure{w}", errors.brake_pressure)
             for w in WHEEL_NAMES
         ]
+        self._delayed = [(sensor, truth) for sensor, truth in self._truths() if sensor.delayed]
+        """Sensors with a latency, each with its true value: sampled at every step."""
 
     # -- the node loop ---------------------------------------------------------------------
     def poll(self, now: float) -> None:
@@ -77,7 +80,16 @@ class PlantNode:
         recv = self.bus.recv
         while (msg := recv(timeout=0.0)) is not None:
             self.on_frame(msg, now)
-        self.sim.advance_to(now)
+        sim = self.sim
+        if self._delayed:  # sample what the delayed sensors see at every step
+            delayed = self._delayed
+            while sim.t + 0.5 * sim.dt <= now:
+                sim.step()
+                t = sim.t
+                for sensor, truth in delayed:
+                    sensor.observe(t, truth())
+        else:
+            sim.advance_to(now)
         if now + 1e-9 < self._next_send:
             return
         next_due = self._next_due
@@ -112,6 +124,27 @@ class PlantNode:
                     v["BrkReq_PressureRR"],
                 ),
             )
+
+    def _truths(self) -> list[tuple[Sensor, Callable[[], float]]]:
+        """Every sensor with the true value it measures (read from the simulation now)."""
+        sim = self.sim
+        radius = sim.vehicle.body.wheel_radius_m * KPH_PER_MPS
+
+        def wheel(i: int) -> Callable[[], float]:
+            return lambda: sim.state.omega[i] * radius
+
+        def pressure(i: int) -> Callable[[], float]:
+            return lambda: sim.pressures[i]
+
+        return [
+            (self._swa, sim.steering_wheel_deg),
+            (self._swa_rate, sim.steering_wheel_rate),
+            (self._yaw, lambda: math.degrees(sim.state.r)),
+            (self._ay, lambda: sim.state.ay),
+            (self._ax, lambda: sim.state.ax),
+            *((self._wheel[i], wheel(i)) for i in range(4)),
+            *((self._pressure[i], pressure(i)) for i in range(4)),
+        ]
 
     # -- frames out ------------------------------------------------------------------------
     def frame_values(self, name: str, now: float) -> dict[str, float]:

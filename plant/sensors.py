@@ -14,6 +14,10 @@ class Sensor:
     ``measure(now, true)`` returns what the sensor reports at ``now``: the true value from
     ``latency_s`` ago, plus bias and Gaussian noise (from its own seeded generator), saturated
     to [low, high] and rounded to ``resolution`` (the DBC signal's factor).
+
+    A delayed sensor reports the newest true value it has seen that is at least ``latency_s``
+    old: :meth:`observe` it at every simulation step (the plant node does), so the delay is the
+    configured one to the step (5 ms stays 5 ms), not rounded up to the frame period.
     """
 
     def __init__(
@@ -31,12 +35,23 @@ class Sensor:
         self._rng = random.Random(seed)  # a str seed is hashed with SHA-512: reproducible
         self._history: deque[tuple[float, float]] = deque()
 
+    @property
+    def delayed(self) -> bool:
+        """True when the sensor has a latency (and wants :meth:`observe` at every step)."""
+        return self.error.latency_s > 0.0
+
+    def observe(self, now: float, true_value: float) -> None:
+        """Remember the true value at ``now`` (s) for a delayed report; once per time."""
+        history = self._history
+        if not history or history[-1][0] < now:
+            history.append((now, true_value))
+
     def measure(self, now: float, true_value: float) -> float:
         error = self.error
         value = true_value
         if error.latency_s > 0.0:
             history = self._history
-            history.append((now, true_value))
+            self.observe(now, true_value)
             due = now - error.latency_s
             # keep the newest sample that is at least `latency` old at the front
             while len(history) > 1 and history[1][0] <= due + 1e-12:

@@ -45,3 +45,44 @@ def test_noise_is_seeded_and_has_the_configured_spread() -> None:
     assert x1 != x3
     assert statistics.pstdev(x1) == pytest.approx(0.2, rel=0.05)
     assert abs(statistics.fmean(x1)) < 0.02
+
+
+def test_the_plant_node_delays_its_sensors_by_the_configured_time_not_a_frame() -> None:
+    """A 5 ms latency arrives as 5 ms on a 10 ms message (issue 13, §5): the node samples
+    what delayed sensors see at every 1 ms step, not only when it sends."""
+    import dataclasses
+    import math
+
+    from espsim.dbc import Codec
+    from espsim.hil.loop.lockstep import LockstepRunner, virtual_buses
+    from espsim.hil.loop.rig import build_plant
+    from espsim.plant.driver import DriverInput, SineWithDwell
+    from espsim.plant.vehicle import load_vehicle
+
+    sedan = load_vehicle("sedan")
+    exact = SensorError(0.0, 0.0, 0.005)  # no noise: the value shows the delay alone
+    sensors = dataclasses.replace(sedan.sensors, yaw_rate=exact)
+    vehicle = dataclasses.replace(sedan, sensors=sensors)
+    codec = Codec()
+    driver = DriverInput("swd", 22.0, 2.0, SineWithDwell(90.0))
+    yaw_deg: dict[int, float] = {}  # the true yaw rate after each 1 ms step, by step
+
+    with virtual_buses(2) as (bus, probe):
+        plant = build_plant(vehicle, driver, bus, codec, seed=0, truth=False)
+        plant.sim.on_step = lambda t, s, u: yaw_deg.update({round(t * 1000): math.degrees(s.r)})
+        LockstepRunner([plant.node]).run(2.0)
+        frames = []
+        while (msg := probe.recv(0.0)) is not None:
+            if msg.arbitration_id == codec.network.message("IMU_YawRateAccel").frame_id:
+                frames.append(msg)
+    resolution = codec.network.message("IMU_YawRateAccel").signal("IMU_YawRate").scale
+    errors: dict[int, list[float]] = {5: [], 10: []}  # against the truth this many ms before
+    rx = codec.receiver()
+    for msg in frames[5:]:
+        rx.receive(msg, msg.timestamp)
+        reported = rx.value("IMU_YawRateAccel", "IMU_YawRate")
+        for delay_ms, seen in errors.items():
+            seen.append(abs(reported - yaw_deg[round(msg.timestamp * 1000) - delay_ms]))
+    assert len(frames) > 150
+    assert max(errors[5]) <= resolution / 2 + 1e-9  # exactly 5 ms old, to the resolution
+    assert max(errors[10]) > 10 * resolution  # and not the previous frame's value

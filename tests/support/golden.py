@@ -1,9 +1,11 @@
 """Golden lockstep runs: digests of the bus log and the plant's true states of a few runs.
 
 ``tests/hil/data/golden_lockstep.json`` holds the digests recorded before the hil/ carve
-(issue 12); a later change that moves a frame by one bit, or a state by one ulp, fails
-``tests/hil/test_golden.py``. Regenerate only for a deliberate change of behaviour:
-``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
+(issue 12), regenerated once since, for a deliberate change: exact sensor latency (issue 13;
+the sedan's delayed IMU signals: its three runs' logs changed, the ESP-off and split-μ true
+states did not). A change that moves a frame by one bit, or a state by one ulp, fails
+``tests/hil/test_golden.py``. Regenerate only for a deliberate change of behaviour, and say so
+here: ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
 """
 
 from __future__ import annotations
