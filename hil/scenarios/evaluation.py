@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from espsim.dbc.units import GRAVITY
+from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 
 FMVSS126_BOS_DEG = 5.0
 FMVSS126_YAW_RATIO_1S = 0.35
@@ -198,4 +198,43 @@ def split_mu_braking(
         "stopping_distance_m": float(x[end] - x[0]),
         "max_heading_deviation_deg": float(np.degrees(np.abs(psi[: end + 1]).max())),
         "lateral_deviation_m": float(y[end] - y[0]),
+    }
+
+
+LOCKED_BELOW_KPH = 0.5
+"""km/h: a wheel that reports less than this while the car still moves is locked."""
+MOVING_ABOVE_MPS = 0.5
+"""m/s: the car still moves (a wheel at rest then is locked, not parked)."""
+
+
+def straight_braking(
+    t: np.ndarray,
+    x: np.ndarray,
+    vx: np.ndarray,
+    brake_start_s: float,
+    wheel_t: np.ndarray,
+    wheel_kph: list[np.ndarray],
+) -> dict[str, Any]:
+    """Straight-line braking from ``brake_start_s``: stopping time (s from the brake start),
+    distance (m), mean deceleration (m/s²), and each wheel's time locked (s, from its
+    reported wheel speed while the car moved; FL FR RL RR)."""
+    start = _first(t >= brake_start_s)
+    if start is None:
+        return {"stopped": False, "reason": "the run ended before the brake"}
+    stop = _first((t > t[start]) & (vx < 0.1))
+    end = stop if stop is not None else len(t) - 1
+    elapsed = float(t[end] - t[start])
+    moving = np.interp(wheel_t, t, vx) > MOVING_ABOVE_MPS if wheel_t.size else wheel_t
+    cycle = float(np.median(np.diff(wheel_t))) if wheel_t.size > 1 else 0.0
+    locked = {
+        f"locked_{name}_s": float(np.count_nonzero(moving & (w < LOCKED_BELOW_KPH)) * cycle)
+        for name, w in zip(("fl", "fr", "rl", "rr"), wheel_kph, strict=True)
+    }
+    return {
+        "stopped": stop is not None,
+        "stopping_time_s": elapsed if stop is not None else None,
+        "stopping_distance_m": float(x[end] - x[start]),
+        "mean_deceleration_mps2": float(vx[start] - vx[end]) / elapsed if elapsed > 0 else None,
+        "speed_at_brake_kph": float(vx[start] * KPH_PER_MPS),
+        **locked,
     }

@@ -75,6 +75,13 @@ class SplitMuParams:
 
 
 @dataclass(frozen=True)
+class StraightBrakingParams:
+    brake_bar: float = param(positive, "bar", "driver's brake pressure on every wheel")
+    brake_start_s: float = param(non_negative, "s")
+    brake_ramp_s: float = param(positive, "s", "time to reach the pressure")
+
+
+@dataclass(frozen=True)
 class Maneuver:
     params: type
     driver: Callable[[Scenario, Vehicle], DriverInput]
@@ -234,6 +241,35 @@ def _split_eval(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle)
     }
 
 
+def _braking_driver(s: Scenario, v: Vehicle) -> DriverInput:
+    p: StraightBrakingParams = s.params
+
+    def brake(t: float) -> float:
+        return p.brake_bar * min(1.0, max(0.0, (t - p.brake_start_s) / p.brake_ramp_s))
+
+    return DriverInput(s.name, _speed(s), s.duration_s, brake_bar=brake, mu=_mu(s))
+
+
+def _braking_eval(
+    s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle
+) -> dict[str, Any]:
+    if truth is None:
+        return {"verdict": None, "reason": "needs the plant's positions"}
+    p: StraightBrakingParams = s.params
+    wheels = [trace.signal("WSS_WheelSpeeds", f"WSS_Speed{w}") for w in ("FL", "FR", "RL", "RR")]
+    return {
+        **evaluation.straight_braking(
+            truth.array("t"),
+            truth.array("x"),
+            truth.array("vx"),
+            p.brake_start_s,
+            wheels[0][0],
+            [values for _, values in wheels],
+        ),
+        "verdict": None,
+    }
+
+
 MANEUVERS: dict[str, Maneuver] = {
     "step-steer": Maneuver(
         StepSteerParams,
@@ -264,6 +300,12 @@ MANEUVERS: dict[str, Maneuver] = {
         _split_driver,
         _split_eval,
         "straight-line braking with different friction left and right",
+    ),
+    "straight-braking": Maneuver(
+        StraightBrakingParams,
+        _braking_driver,
+        _braking_eval,
+        "straight-line braking: stopping distance and time, deceleration, wheel lock times",
     ),
 }
 

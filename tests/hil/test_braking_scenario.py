@@ -1,0 +1,51 @@
+"""The straight-braking scenario (issue 13, §6): a plant-side manoeuvre the ABS work needs,
+with its stopping metrics and each wheel's time locked."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from espsim.dbc.units import GRAVITY, KPH_PER_MPS
+from espsim.hil.loop.rig import resolve
+from espsim.hil.loop.run import RunConfig, run_lockstep
+from espsim.hil.report.metrics import metrics
+from espsim.hil.scenarios.scenario import available_scenarios, load_scenario
+
+
+def _run(scenario: str | Path, mu: float | None = None) -> dict[str, object]:
+    setup = resolve(str(scenario), "sedan", mu=mu)
+    cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, bus="inproc")
+    report = metrics(cfg, run_lockstep(cfg))
+    assert report["verdict"] is None  # a plant-side manoeuvre: metrics, no pass or fail
+    return report["metrics"]
+
+
+@pytest.mark.parametrize("mu", [0.9, 0.3])
+def test_braking_stops_at_the_road_friction_with_locked_wheels(mu: float) -> None:
+    m = _run("straight-braking", mu)
+    assert m["stopped"] is True
+    decel = m["mean_deceleration_mps2"]
+    assert isinstance(decel, float)
+    # friction plus rolling resistance and drag (≈ 0.3 m/s² at 100 km/h), never more
+    assert 0.9 * mu * GRAVITY < decel < mu * GRAVITY + 0.4
+    v0 = m["speed_at_brake_kph"] / KPH_PER_MPS  # type: ignore[operator]
+    assert m["stopping_distance_m"] == pytest.approx(v0 * v0 / (2 * decel), rel=0.05)
+    for wheel in ("fl", "fr", "rl", "rr"):  # 120 bar locks every wheel (no ABS yet)
+        assert m[f"locked_{wheel}_s"] > 0.8 * m["stopping_time_s"]  # type: ignore[operator]
+
+
+def test_a_gentle_brake_locks_no_wheel(tmp_path: Path) -> None:
+    text = load_scenario("straight-braking").path.read_text()
+    gentle = tmp_path / "gentle.toml"
+    gentle.write_text(text.replace("brake_bar = 120.0", "brake_bar = 25.0"))
+    m = _run(gentle)
+    assert m["stopped"] is True
+    assert m["mean_deceleration_mps2"] < 0.6 * 0.9 * GRAVITY  # type: ignore[operator]
+    assert [m[f"locked_{w}_s"] for w in ("fl", "fr", "rl", "rr")] == [0.0] * 4
+
+
+def test_the_scenario_is_packaged() -> None:
+    assert "straight-braking" in available_scenarios()
+    assert load_scenario("straight-braking").maneuver == "straight-braking"
