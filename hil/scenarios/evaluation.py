@@ -238,3 +238,31 @@ def straight_braking(
         "speed_at_brake_kph": float(vx[start] * KPH_PER_MPS),
         **locked,
     }
+
+
+def mu_jump(
+    t: np.ndarray,
+    side_slip_rad: np.ndarray,
+    imu_t: np.ndarray,
+    yaw_rate: np.ndarray,
+    ay: np.ndarray,
+    at_s: float,
+    window_s: float = 0.5,
+) -> dict[str, Any]:
+    """The road friction changes at ``at_s``: yaw rate (deg/s) and ay (m/s²) over ``window_s``
+    before it (CAN), their peaks after it, and the side slip (deg, truth) before it against the
+    largest after it."""
+    before = (imu_t >= at_s - window_s) & (imu_t < at_s)
+    after = imu_t >= at_s
+    if not before.any() or not after.any():
+        return {"reason": "the run does not span the friction change"}
+    truth_after = t >= at_s
+    truth_before = (t >= at_s - window_s) & (t < at_s)
+    return {
+        "side_slip_before_deg": float(np.degrees(np.abs(side_slip_rad[truth_before]).mean())),
+        "yaw_rate_before_deg_s": float(yaw_rate[before].mean()),
+        "yaw_rate_peak_after_deg_s": float(yaw_rate[after][np.abs(yaw_rate[after]).argmax()]),
+        "lat_accel_before_mps2": float(ay[before].mean()),
+        "lat_accel_end_mps2": float(ay[-max(1, int(before.sum())) :].mean()),
+        "max_side_slip_after_deg": float(np.degrees(np.abs(side_slip_rad[truth_after]).max())),
+    }

@@ -12,12 +12,14 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from espsim.dbc.errors import ParameterError
-from espsim.dbc.paramfile import above_below, non_negative, param, positive
+from espsim.dbc.paramfile import above_below, between, non_negative, param, positive
 from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios import evaluation
 from espsim.plant.driver import (
+    Constant,
     DriverInput,
+    MuChange,
     PathFollower,
     SineWithDwell,
     SplitMu,
@@ -79,6 +81,17 @@ class StraightBrakingParams:
     brake_bar: float = param(positive, "bar", "driver's brake pressure on every wheel")
     brake_start_s: float = param(non_negative, "s")
     brake_ramp_s: float = param(positive, "s", "time to reach the pressure")
+
+
+@dataclass(frozen=True)
+class MuJumpParams:
+    mu_before: float = param(above_below(0.0, 2.0), "-", "road friction before the change")
+    mu_after: float = param(above_below(0.0, 2.0), "-", "road friction after it")
+    at_s: float = param(positive, "s", "when the friction changes under the car")
+    steering_wheel_deg: float = param(
+        between(-720.0, 720.0), "deg", "a constant steering-wheel angle (0: straight)", 0.0
+    )
+    steer_start_s: float = param(non_negative, "s", "when the steering angle is applied", 0.5)
 
 
 @dataclass(frozen=True)
@@ -270,6 +283,25 @@ def _braking_eval(
     }
 
 
+def _mu_jump_driver(s: Scenario, v: Vehicle) -> DriverInput:
+    p: MuJumpParams = s.params
+    steering = Constant(p.steering_wheel_deg, p.steer_start_s)
+    friction = MuChange(p.mu_before, p.mu_after, p.at_s)
+    return DriverInput(s.name, _speed(s), s.duration_s, steering, mu=friction)
+
+
+def _mu_jump_eval(
+    s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle
+) -> dict[str, Any]:
+    if truth is None:
+        return {"verdict": None, "reason": "needs the plant's side slip"}
+    p: MuJumpParams = s.params
+    imu_t, yaw = trace.signal("IMU_YawRateAccel", "IMU_YawRate")
+    _, ay = trace.signal("IMU_YawRateAccel", "IMU_LatAccel")
+    result = evaluation.mu_jump(truth.array("t"), truth.array("beta"), imu_t, yaw, ay, p.at_s)
+    return {**result, "verdict": None}
+
+
 MANEUVERS: dict[str, Maneuver] = {
     "step-steer": Maneuver(
         StepSteerParams,
@@ -306,6 +338,12 @@ MANEUVERS: dict[str, Maneuver] = {
         _braking_driver,
         _braking_eval,
         "straight-line braking: stopping distance and time, deceleration, wheel lock times",
+    ),
+    "mu-jump": Maneuver(
+        MuJumpParams,
+        _mu_jump_driver,
+        _mu_jump_eval,
+        "the road friction changes under the car: yaw rate, ay and side slip around it",
     ),
 }
 

@@ -1,5 +1,5 @@
-"""The straight-braking scenario (issue 13, §6): a plant-side manoeuvre the ABS work needs,
-with its stopping metrics and each wheel's time locked."""
+"""The straight-braking and mu-jump scenarios (issue 13, §6): plant-side manoeuvres the ABS
+and ESC work needs, with their metrics."""
 
 from __future__ import annotations
 
@@ -49,3 +49,24 @@ def test_a_gentle_brake_locks_no_wheel(tmp_path: Path) -> None:
 def test_the_scenario_is_packaged() -> None:
     assert "straight-braking" in available_scenarios()
     assert load_scenario("straight-braking").maneuver == "straight-braking"
+
+
+def test_a_friction_drop_under_a_turning_car_takes_its_grip() -> None:
+    m = _run("mu-jump")
+    p = load_scenario("mu-jump").params
+    assert m["lat_accel_before_mps2"] < p.mu_before * GRAVITY  # type: ignore[operator]
+    # after the drop the car slides at the new limit
+    assert m["lat_accel_end_mps2"] == pytest.approx(p.mu_after * GRAVITY, rel=0.15)
+    grown = m["max_side_slip_after_deg"] - m["side_slip_before_deg"]  # type: ignore[operator]
+    assert grown > 10.0
+
+
+def test_without_a_friction_change_the_turn_stays_steady(tmp_path: Path) -> None:
+    text = load_scenario("mu-jump").path.read_text()
+    same = tmp_path / "same.toml"
+    same.write_text(text.replace("mu_after = 0.3", "mu_after = 0.9"))
+    m = _run(same)
+    grown = m["max_side_slip_after_deg"] - m["side_slip_before_deg"]  # type: ignore[operator]
+    assert grown < 1.0
+    # coasting, the car slows and its yaw rate only falls from what it was before
+    assert m["yaw_rate_peak_after_deg_s"] == pytest.approx(m["yaw_rate_before_deg_s"], rel=0.05)
