@@ -13,7 +13,8 @@ class Sensor:
 
     ``measure(now, true)`` returns what the sensor reports at ``now``: the true value from
     ``latency_s`` ago, plus bias and Gaussian noise (from its own seeded generator), saturated
-    to [low, high] and rounded to ``resolution`` (the DBC signal's factor).
+    to [low, high] and rounded to ``resolution`` (the DBC signal's factor); a true value below
+    ``min_reading`` in magnitude reads 0.
 
     A delayed sensor reports the newest true value it has seen that is at least ``latency_s``
     old: :meth:`observe` it at every simulation step (the plant node does), so the delay is the
@@ -57,6 +58,8 @@ class Sensor:
             while len(history) > 1 and history[1][0] <= due + 1e-12:
                 history.popleft()
             value = history[0][1]
+        if abs(value) < error.min_reading:  # nothing to sense: no pulses, no noise
+            return 0.0
         value += error.bias
         if error.noise_std > 0.0:
             value += self._rng.gauss(0.0, error.noise_std)

@@ -93,6 +93,13 @@ class SensorError:
     noise_std: float = param(non_negative, "signal unit", "1σ of white Gaussian noise")
     bias: float = param(doc="constant offset, signal unit")
     latency_s: float = param(between(0.0, 1.0), "s", "transport delay")
+    min_reading: float = param(
+        non_negative,
+        "signal unit",
+        "below this magnitude the sensor sees nothing and reads 0 (an active wheel-speed "
+        "sensor's minimum speed, about 0.1 km/h)",
+        default=0.0,
+    )
 
 
 @dataclass(frozen=True)

@@ -86,3 +86,14 @@ def test_the_plant_node_delays_its_sensors_by_the_configured_time_not_a_frame() 
     assert len(frames) > 150
     assert max(errors[5]) <= resolution / 2 + 1e-9  # exactly 5 ms old, to the resolution
     assert max(errors[10]) > 10 * resolution  # and not the previous frame's value
+
+
+def test_below_its_minimum_reading_a_sensor_reads_zero_without_noise() -> None:
+    from espsim.plant.vehicle import load_vehicle
+
+    s = Sensor(SensorError(0.1, 0.0, 0.0, min_reading=0.1), 0.05, 0.0, 300.0, "wss")
+    assert [s.measure(0.0, v) for v in (0.0, 0.04, 0.099)] == [0.0, 0.0, 0.0]
+    moving = [s.measure(0.0, 5.0) for _ in range(200)]
+    assert min(moving) < 5.0 < max(moving)  # noise above the minimum
+    assert load_vehicle("sedan").sensors.wheel_speed.min_reading == 0.1  # active sensors
+    assert SensorError(0.0, 0.0, 0.0).min_reading == 0.0  # other sensors: none

@@ -1,11 +1,13 @@
 """Golden lockstep runs: digests of the bus log and the plant's true states of a few runs.
 
 ``tests/hil/data/golden_lockstep.json`` holds the digests recorded before the hil/ carve
-(issue 12), regenerated once since, for a deliberate change: exact sensor latency (issue 13;
-the sedan's delayed IMU signals: its three runs' logs changed, the ESP-off and split-μ true
-states did not). A change that moves a frame by one bit, or a state by one ulp, fails
-``tests/hil/test_golden.py``. Regenerate only for a deliberate change of behaviour, and say so
-here: ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
+(issue 12), regenerated since for deliberate changes (issue 13): exact sensor latency (the
+sedan's delayed IMU signals: its three runs' logs changed, the ESP-off and split-μ true states
+did not), then the wheel-speed sensors' minimum reading (0.1 km/h: the two sedan runs that
+come near standstill changed their logs only; states and metrics did not). A change that
+moves a frame by one bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
+Regenerate only for a deliberate change of behaviour, and say so here:
+``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
 """
 
 from __future__ import annotations
