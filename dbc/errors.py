@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from mypy_extensions import mypyc_attr
+
 
 class EspsimError(Exception):
     """Root of every error espsim raises on purpose."""
@@ -38,6 +40,7 @@ class SignalRangeError(SignalError):
         )
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)  # e.g. TirError, in a module not compiled
 class ParameterError(EspsimError, ValueError):
     """A parameter file (vehicle, calibration, scenario) is missing, malformed or impossible.
 

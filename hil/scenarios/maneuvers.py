@@ -17,7 +17,6 @@ from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios import evaluation
 from espsim.plant.driver import (
-    Constant,
     DriverInput,
     MuChange,
     PathFollower,
@@ -91,7 +90,10 @@ class MuJumpParams:
     steering_wheel_deg: float = param(
         between(-720.0, 720.0), "deg", "a constant steering-wheel angle (0: straight)", 0.0
     )
-    steer_start_s: float = param(non_negative, "s", "when the steering angle is applied", 0.5)
+    steer_start_s: float = param(non_negative, "s", "when the driver starts steering", 0.5)
+    steer_rate_deg_s: float = param(
+        positive, "deg/s", "how fast the driver turns the wheel to the angle", 100.0
+    )
 
 
 @dataclass(frozen=True)
@@ -285,7 +287,7 @@ def _braking_eval(
 
 def _mu_jump_driver(s: Scenario, v: Vehicle) -> DriverInput:
     p: MuJumpParams = s.params
-    steering = Constant(p.steering_wheel_deg, p.steer_start_s)
+    steering = StepSteer(p.steering_wheel_deg, p.steer_start_s, p.steer_rate_deg_s)
     friction = MuChange(p.mu_before, p.mu_after, p.at_s)
     return DriverInput(s.name, _speed(s), s.duration_s, steering, mu=friction)
 

@@ -12,6 +12,7 @@ from espsim.hil.loop.rig import resolve
 from espsim.hil.loop.run import RunConfig, run_lockstep
 from espsim.hil.report.metrics import metrics
 from espsim.hil.scenarios.scenario import available_scenarios, load_scenario
+from espsim.plant.vehicle import load_vehicle
 
 
 def _run(scenario: str | Path, mu: float | None = None) -> dict[str, object]:
@@ -68,5 +69,7 @@ def test_without_a_friction_change_the_turn_stays_steady(tmp_path: Path) -> None
     m = _run(same)
     grown = m["max_side_slip_after_deg"] - m["side_slip_before_deg"]  # type: ignore[operator]
     assert grown < 1.0
-    # coasting, the car slows and its yaw rate only falls from what it was before
-    assert m["yaw_rate_peak_after_deg_s"] == pytest.approx(m["yaw_rate_before_deg_s"], rel=0.05)
+    # coasting, the car slows: its yaw rate never rises above what it was, but for sensor noise
+    noise = load_vehicle("sedan").sensors.yaw_rate.noise_std  # deg/s
+    rise = m["yaw_rate_peak_after_deg_s"] - m["yaw_rate_before_deg_s"]  # type: ignore[operator]
+    assert rise < 4 * noise
