@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from mypy_extensions import mypyc_attr
-
 
 class EspsimError(Exception):
     """Root of every error espsim raises on purpose."""
@@ -40,7 +38,6 @@ class SignalRangeError(SignalError):
         )
 
 
-@mypyc_attr(allow_interpreted_subclasses=True)  # e.g. TirError, in a module not compiled
 class ParameterError(EspsimError, ValueError):
     """A parameter file (vehicle, calibration, scenario) is missing, malformed or impossible.
 
