@@ -8,21 +8,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from espsim.ecu.calibration import Calibration
 from espsim.hil.loop.rig import LockstepRig, Setup
 from espsim.hil.report.recorder import open_log
 from espsim.hil.report.trace import Trace, TruthTrace
-from espsim.hil.scenarios.scenario import Scenario
-from espsim.plant.vehicle import Vehicle
 
 
 @dataclass(frozen=True)
-class RunConfig:
-    scenario: Scenario
-    vehicle: Vehicle
-    calibration: Calibration
-    esp: bool = True
-    seed: int = 0
+class RunConfig(Setup):
+    """A :class:`~espsim.hil.loop.rig.Setup` and how to run it: for how long, into which log,
+    on which lockstep bus, and how the user named its parts (for child processes)."""
+
     duration_s: float | None = None
     log_path: Path | None = None
     bus: str = "virtual"
@@ -32,11 +27,6 @@ class RunConfig:
     child processes; the objects' names by default."""
     vehicle_ref: str | None = None
     calibration_ref: str | None = None
-
-    @property
-    def setup(self) -> Setup:
-        """What the rig runs."""
-        return Setup(self.scenario, self.vehicle, self.calibration, esp=self.esp, seed=self.seed)
 
     @property
     def duration(self) -> float:
@@ -75,7 +65,7 @@ def run_lockstep(cfg: RunConfig) -> RunResult:
     """Plant, ECU (unless ``esp`` is off) and a recorder in one process, stepped at 1 ms."""
     writer = open_log(cfg.log_path)
     try:
-        with LockstepRig(cfg.setup, bus=cfg.bus, writer=writer) as rig:
+        with LockstepRig(cfg, bus=cfg.bus, writer=writer) as rig:
             start = time.perf_counter()
             rig.run(cfg.duration)
             wall = time.perf_counter() - start
