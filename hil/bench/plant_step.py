@@ -11,6 +11,7 @@ import argparse
 import statistics
 import time
 
+from espsim.dbc.units import KPH_PER_MPS
 from espsim.plant.driver import SineWithDwell
 from espsim.plant.models import MODELS, Inputs, make_model
 from espsim.plant.vehicle import load_vehicle
@@ -25,7 +26,7 @@ def measure(model_name: str, vehicle_name: str, steps: int) -> float:
     inputs = [
         Inputs(steer_rad=steer(k * 0.001) / ratio * 0.017453292519943295) for k in range(steps)
     ]
-    state = model.initial_state(80 / 3.6)
+    state = model.initial_state(80 / KPH_PER_MPS)
     start = time.perf_counter()
     for u in inputs:
         state = model.step(state, u, 0.001)

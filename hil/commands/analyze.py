@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from espsim.dbc.units import KPH_PER_MPS
+
 if TYPE_CHECKING:
     from espsim.plant.vehicle import Vehicle
 
@@ -100,10 +102,10 @@ def run(args: argparse.Namespace) -> int:
     )
     if result["characteristic_speed_mps"] is not None:
         v = result["characteristic_speed_mps"]
-        print(f"characteristic speed {v:.2f} m/s ({v * 3.6:.1f} km/h)")
+        print(f"characteristic speed {v:.2f} m/s ({v * KPH_PER_MPS:.1f} km/h)")
     if result["critical_speed_mps"] is not None:
         v = result["critical_speed_mps"]
-        print(f"critical speed {v:.2f} m/s ({v * 3.6:.1f} km/h)")
+        print(f"critical speed {v:.2f} m/s ({v * KPH_PER_MPS:.1f} km/h)")
     print()
     print(f"{'speed km/h':>10}  {'poles (1/s)':<40}  stable")
     for entry in result["poles"]:

@@ -224,7 +224,7 @@ def straight_braking(
     stop = _first((t > t[start]) & (vx < 0.1))
     end = stop if stop is not None else len(t) - 1
     elapsed = float(t[end] - t[start])
-    moving = np.interp(wheel_t, t, vx) > MOVING_ABOVE_MPS if wheel_t.size else wheel_t
+    moving = np.interp(wheel_t, t, vx) > MOVING_ABOVE_MPS
     cycle = float(np.median(np.diff(wheel_t))) if wheel_t.size > 1 else 0.0
     locked = {
         f"locked_{name}_s": float(np.count_nonzero(moving & (w < LOCKED_BELOW_KPH)) * cycle)

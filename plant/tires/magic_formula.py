@@ -291,12 +291,12 @@ class MagicFormula:
 
 def _weight(b: float, c: float, e: float, slip: float, shift: float) -> float:
     """G = cos(C atan(B·s − E(B·s − atan B·s))) normalised to 1 at ``slip == shift``."""
+    return _cosine_curve(b, c, e, slip) / _cosine_curve(b, c, e, shift)
 
-    def g(x: float) -> float:
-        bx = b * x
-        return math.cos(c * math.atan(bx - e * (bx - math.atan(bx))))
 
-    return g(slip) / g(shift)
+def _cosine_curve(b: float, c: float, e: float, x: float) -> float:
+    bx = b * x
+    return math.cos(c * math.atan(bx - e * (bx - math.atan(bx))))
 
 
 def _sign(x: float) -> float:

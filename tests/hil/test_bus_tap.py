@@ -3,10 +3,10 @@ as it delivers it, with the timestamp its clients get."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import can
+from waiting import wait_until
 
 from espsim.hil.bus.server import BusServer
 from espsim.hil.bus.tap import FrameTap
@@ -15,12 +15,6 @@ from espsim.hil.report.recorder import open_log
 
 def _client(srv: BusServer, channel: str) -> can.BusABC:
     return can.Bus(interface="socketcand", channel=channel, host="127.0.0.1", port=srv.port)
-
-
-def _wait(condition: object, timeout: float = 5.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not condition() and time.monotonic() < deadline:  # type: ignore[operator]
-        time.sleep(0.01)
 
 
 def test_a_tap_records_its_channel_as_the_clients_receive_it(tmp_path: Path) -> None:
@@ -41,7 +35,11 @@ def test_a_tap_records_its_channel_as_the_clients_receive_it(tmp_path: Path) -> 
                 a.send(msg)
             other.send(can.Message(arbitration_id=0x7FF, data=b"\x01", is_extended_id=False))
             got = [b.recv(2.0) for _ in sent]
-            _wait(lambda: server.stats()["channels"].get("other", {}).get("frames_in") == 1)
+            wait_until(
+                lambda: server.stats()["channels"].get("other", {}).get("frames_in") == 1,
+                5.0,
+                "the other channel's frame at the server",
+            )
         finally:
             for bus in (a, b, other):
                 bus.shutdown()
