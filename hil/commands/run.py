@@ -62,29 +62,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def build_config(args: argparse.Namespace) -> Any:
     from espsim.dbc.errors import ParameterError
-    from espsim.ecu.calibration import load_calibration
-    from espsim.hil.loop.rig import default_calibration
+    from espsim.hil.loop.rig import resolve
     from espsim.hil.loop.run import RunConfig
-    from espsim.hil.scenarios.scenario import load_scenario, on_road
-    from espsim.plant.vehicle import load_vehicle
 
-    scenario, vehicle = on_road(load_scenario(args.scenario), load_vehicle(args.vehicle), args.mu)
-    calibration_name = args.calibration or default_calibration(vehicle, args.vehicle)
+    setup = resolve(args.scenario, args.vehicle, args.calibration, mu=args.mu)
     if args.duration is not None and not args.duration > 0:
         raise ParameterError("--duration", "", f"{args.duration!r} must be > 0 s")
     out: Path = args.out
-    log = args.log if args.log is not None else out / f"{scenario.name}.log"
+    log = args.log if args.log is not None else out / f"{setup.scenario.name}.log"
     return RunConfig(
-        scenario,
-        vehicle,
-        load_calibration(calibration_name),
+        setup.scenario,
+        setup.vehicle,
+        setup.calibration,
         esp=not args.no_esp,
         seed=args.seed,
         duration_s=args.duration,
         log_path=log,
         scenario_ref=args.scenario,
         vehicle_ref=args.vehicle,
-        calibration_ref=calibration_name,
+        # the child ECU loads what the user named, or the default named like the vehicle
+        calibration_ref=args.calibration or setup.calibration.name,
         bus=getattr(args, "lockstep_bus", "inproc"),
     )
 

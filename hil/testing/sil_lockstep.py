@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 from espsim.ecu.diagnostics import DtcMemory
 from espsim.ecu.node import EcuNode
-from espsim.hil.loop.rig import LockstepRig, Setup, resolve
+from espsim.hil.loop.rig import LockstepRig, resolve
 from espsim.hil.scenarios.scenario import Scenario
 from espsim.hil.testing.sil import RigParts, SilConfig
 from espsim.plant.node import PlantNode
@@ -29,10 +29,6 @@ class LockstepSilRig(RigParts):
         self.plant: PlantNode | None = None
         self.ecu: EcuNode | None = None
         self._rig: LockstepRig | None = None
-
-    @property
-    def setup(self) -> Setup | None:
-        return self._rig.setup if self._rig is not None else None
 
     @property
     def vehicle(self) -> Vehicle | None:
