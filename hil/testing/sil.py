@@ -67,7 +67,8 @@ class SilRig(Protocol):
 
     def stop(self) -> None: ...
 
-    def run(self, seconds: float) -> float: ...
+    def run(self, seconds: float) -> float:
+        """Advance by ``seconds`` (s), starting first if need be; returns the new time."""
 
     def run_until(
         self, condition: Callable[[], bool], within: float, step: float | None = None
@@ -178,15 +179,13 @@ class Sil:
         return self.rig.now
 
     def run(self, seconds: float) -> float:
-        """Advance by ``seconds``; returns the new time."""
-        self.rig.start()
+        """Advance by ``seconds`` (starting the rig first if need be); returns the new time."""
         return self.rig.run(seconds)
 
     def run_until(
         self, condition: Callable[[], bool], within: float, step: float | None = None
     ) -> bool:
         """Advance until ``condition()`` or ``within`` seconds; True when it held."""
-        self.rig.start()
         return self.rig.run_until(condition, within, step)
 
     # -- recorded signals ----------------------------------------------------------------

@@ -94,6 +94,7 @@ class LockstepSilRig(RigParts):
     def run_until(
         self, condition: Callable[[], bool], within: float, step: float | None = None
     ) -> bool:
+        self.start()
         step = STEP_S if step is None else step
         deadline = self.now + within
         while True:
