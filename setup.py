@@ -59,6 +59,8 @@ COMPILED = [
     "plant/models/four_wheel.py",
     "plant/models/state.py",
     "plant/models/tires.py",
+    "plant/tires/magic_formula.py",
+    "plant/tires/tir.py",  # compiled with it: TirError subclasses the compiled ParameterError
     # the lockstep loop, its bus and its recorder; the modelled bus's frame lengths
     "hil/bus/canbits.py",
     "hil/bus/inproc.py",

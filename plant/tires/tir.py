@@ -12,7 +12,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from espsim.dbc.errors import EspsimError
+from espsim.dbc.errors import ParameterError
 
 Value = float | str
 Sections = dict[str, dict[str, Value]]
@@ -21,17 +21,8 @@ _SECTION = re.compile(r"^\[([A-Za-z0-9_]+)\]$")
 _ASSIGNMENT = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)\s*=\s*(.+)$")
 
 
-class TirError(EspsimError, ValueError):
-    """A tire property file is malformed or lacks (or misspells) a key the model needs; the
-    message names the file, the key (with its section) and the problem, as
-    :class:`~espsim.dbc.errors.ParameterError` does. (Not a subclass of it: that class is
-    compiled with mypyc, and a Python subclass of a compiled class fails.)"""
-
-    def __init__(self, file: str, key: str, problem: str) -> None:
-        self.file = file
-        self.key = key
-        self.problem = problem
-        super().__init__(f"{file}: {key}: {problem}" if key else f"{file}: {problem}")
+class TirError(ParameterError):
+    """A tire property file is malformed or lacks (or misspells) a key the model needs."""
 
 
 def _strip_comment(line: str) -> str:
