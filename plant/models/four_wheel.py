@@ -153,6 +153,7 @@ class FourWheel:
         shape, curvature = self.shape, self.curvature
         slip_per_load, cornering = self.slip_per_load, self.cornering_per_load
         torque_per_bar, brake_bar, omega = self.torque_per_bar, u.brake_bar, s.omega
+        drive = u.drive_nm
         fx_body = fy_body = mz = 0.0
         omega_new = [0.0, 0.0, 0.0, 0.0]
         braking = False
@@ -199,8 +200,8 @@ class FourWheel:
             mz += xi * by - yi * bx
             brake = torque_per_bar[i] * brake_bar[i]
             braking = braking or brake > 0.0
-            # J ω̇ = −Fx·R − T_brake ; ∂(ω̇)/∂ω = −R² (dFx/dκ) / (J·vden)
-            rate = (-fx * radius - brake) / inertia
+            # J ω̇ = T_drive − Fx·R − T_brake ; ∂(ω̇)/∂ω = −R² (dFx/dκ) / (J·vden)
+            rate = (drive[i] - fx * radius - brake) / inertia
             stiff = radius * radius * dfx / (inertia * vden)
             w = omega[i] + dt * rate / (1.0 + dt * stiff)
             if w > 0.0:  # a brake holds the wheel, never reverses it

@@ -52,3 +52,5 @@ class Inputs(NamedTuple):
     """Wheel brake pressures, bar."""
     mu: Wheels | None = None
     """Tire-road friction per wheel; None = the vehicle's default road."""
+    drive_nm: Wheels = ZERO4
+    """Drive torque at each wheel from the drivetrain, N·m (positive drives forwards)."""
