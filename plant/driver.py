@@ -30,7 +30,8 @@ Steering = Callable[[float, VehicleState], float]
 
 @dataclass(frozen=True)
 class DriverInput:
-    """Initial speed, steering-wheel angle, driver brake pressure and road friction over time.
+    """Initial speed, steering-wheel angle, driver brake pressure and road friction over time,
+    on a plane road of constant grade and bank.
 
     ``steering_wheel_deg`` is an open-loop profile of time; ``follower``, when given, steers from
     the car's state instead (a path-following driver) and takes precedence.
@@ -43,6 +44,10 @@ class DriverInput:
     brake_bar: Profile = no_input
     mu: Callable[[float], Wheels | None] = field(default=road_default)
     follower: Steering | None = None
+    grade: float = 0.0
+    """Road slope along the start heading (world X), rise over run; + uphill."""
+    bank: float = 0.0
+    """Road cross slope (world Y), rise over run; + the left side higher."""
 
 
 @dataclass(frozen=True)

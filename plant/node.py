@@ -131,7 +131,7 @@ class PlantNode:
         radius = sim.vehicle.body.wheel_radius_m * KPH_PER_MPS
 
         def wheel(i: int) -> Callable[[], float]:
-            return lambda: sim.state.omega[i] * radius
+            return lambda: abs(sim.state.omega[i]) * radius  # speed, not direction
 
         def pressure(i: int) -> Callable[[], float]:
             return lambda: sim.pressures[i]
@@ -169,10 +169,10 @@ class PlantNode:
             radius = sim.vehicle.body.wheel_radius_m * KPH_PER_MPS
             omega, wheel = s.omega, self._wheel
             return {
-                "WSS_SpeedFL": wheel[0].measure(now, omega[0] * radius),
-                "WSS_SpeedFR": wheel[1].measure(now, omega[1] * radius),
-                "WSS_SpeedRL": wheel[2].measure(now, omega[2] * radius),
-                "WSS_SpeedRR": wheel[3].measure(now, omega[3] * radius),
+                "WSS_SpeedFL": wheel[0].measure(now, abs(omega[0]) * radius),
+                "WSS_SpeedFR": wheel[1].measure(now, abs(omega[1]) * radius),
+                "WSS_SpeedRL": wheel[2].measure(now, abs(omega[2]) * radius),
+                "WSS_SpeedRR": wheel[3].measure(now, abs(omega[3]) * radius),
             }
         if name == "HCU_BrakePressure":
             p, pressure = sim.pressures, self._pressure

@@ -79,7 +79,9 @@ class PlantSimulation:
         self.pressures = follow_pressures(self.pressures, targets, dt, self.vehicle.hydraulics)
         self._swa_before, self._swa = self._swa, self._driver_angle(t)
         delta = math.radians(self._swa) / self._ratio
-        self.inputs = inputs = Inputs(delta, 0.0, self.pressures, driver.mu(t))
+        self.inputs = inputs = Inputs(
+            delta, 0.0, self.pressures, driver.mu(t), grade=driver.grade, bank=driver.bank
+        )
         self.state = self.model.step(self.state, inputs, dt)
         self.steps += 1
         self.t = self.steps * dt  # no drift from summing dt

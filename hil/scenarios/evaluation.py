@@ -186,16 +186,42 @@ def lane_keeping(
     }
 
 
+STOPPED_BELOW_MPS = 0.1
+"""m/s: a car slower than this over the ground, in any direction, and ..."""
+STOPPED_YAW_BELOW_RAD_S = 0.02
+"""rad/s: ... turning slower than this (≈ 1.1 °/s) has stopped."""
+
+
+def _stopped(vx: np.ndarray, vy: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Where the car is at rest: ground speed and yaw rate both near zero."""
+    stopped: np.ndarray = (np.hypot(vx, vy) < STOPPED_BELOW_MPS) & (
+        np.abs(r) < STOPPED_YAW_BELOW_RAD_S
+    )
+    return stopped
+
+
+def _path_length(x: np.ndarray, y: np.ndarray) -> float:
+    """Distance travelled along the path, m."""
+    return float(np.hypot(np.diff(x), np.diff(y)).sum())
+
+
 def split_mu_braking(
-    t: np.ndarray, x: np.ndarray, y: np.ndarray, psi: np.ndarray, vx: np.ndarray
+    t: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    psi: np.ndarray,
+    vx: np.ndarray,
+    vy: np.ndarray,
+    r: np.ndarray,
 ) -> dict[str, Any]:
-    """Split-μ straight-line braking: stopping distance, heading and lateral deviation."""
-    stop = _first(vx < 0.1)
+    """Split-μ straight-line braking: stopping time (s of the run), distance travelled (m,
+    along the path, also when the car spins), heading and lateral deviation at the stop."""
+    stop = _first(_stopped(vx, vy, r))
     end = stop if stop is not None else len(t) - 1
     return {
         "stopped": stop is not None,
         "stopping_time_s": float(t[end]) if stop is not None else None,
-        "stopping_distance_m": float(x[end] - x[0]),
+        "stopping_distance_m": _path_length(x[: end + 1], y[: end + 1]),
         "max_heading_deviation_deg": float(np.degrees(np.abs(psi[: end + 1]).max())),
         "lateral_deviation_m": float(y[end] - y[0]),
     }
@@ -210,7 +236,10 @@ MOVING_ABOVE_MPS = 0.5
 def straight_braking(
     t: np.ndarray,
     x: np.ndarray,
+    y: np.ndarray,
     vx: np.ndarray,
+    vy: np.ndarray,
+    r: np.ndarray,
     brake_start_s: float,
     wheel_t: np.ndarray,
     wheel_kph: list[np.ndarray],
@@ -221,10 +250,10 @@ def straight_braking(
     start = _first(t >= brake_start_s)
     if start is None:
         return {"stopped": False, "reason": "the run ended before the brake"}
-    stop = _first((t > t[start]) & (vx < 0.1))
+    stop = _first((t > t[start]) & _stopped(vx, vy, r))
     end = stop if stop is not None else len(t) - 1
     elapsed = float(t[end] - t[start])
-    moving = np.interp(wheel_t, t, vx) > MOVING_ABOVE_MPS
+    moving = np.interp(wheel_t, t, np.hypot(vx, vy)) > MOVING_ABOVE_MPS
     cycle = float(np.median(np.diff(wheel_t))) if wheel_t.size > 1 else 0.0
     locked = {
         f"locked_{name}_s": float(np.count_nonzero(moving & (w < LOCKED_BELOW_KPH)) * cycle)
@@ -233,8 +262,12 @@ def straight_braking(
     return {
         "stopped": stop is not None,
         "stopping_time_s": elapsed if stop is not None else None,
-        "stopping_distance_m": float(x[end] - x[start]),
-        "mean_deceleration_mps2": float(vx[start] - vx[end]) / elapsed if elapsed > 0 else None,
+        "stopping_distance_m": _path_length(x[start : end + 1], y[start : end + 1]),
+        "mean_deceleration_mps2": (
+            float(np.hypot(vx[start], vy[start]) - np.hypot(vx[end], vy[end])) / elapsed
+            if elapsed > 0
+            else None
+        ),
         "speed_at_brake_kph": float(vx[start] * KPH_PER_MPS),
         **locked,
     }

@@ -251,6 +251,8 @@ def _split_eval(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle)
             truth.array("y"),
             truth.array("psi"),
             truth.array("vx"),
+            truth.array("vy"),
+            truth.array("r"),
         ),
         "verdict": None,
     }
@@ -276,7 +278,10 @@ def _braking_eval(
         **evaluation.straight_braking(
             truth.array("t"),
             truth.array("x"),
+            truth.array("y"),
             truth.array("vx"),
+            truth.array("vy"),
+            truth.array("r"),
             p.brake_start_s,
             wheels[0][0],
             [values for _, values in wheels],

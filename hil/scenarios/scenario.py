@@ -9,6 +9,7 @@ recorded run.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -68,6 +69,12 @@ class _Header:
     initial_speed_kph: float = param(between(1.0, 300.0), "km/h")
     duration_s: float = param(positive, "s")
     mu: float | None = param(above_below(0.0, 2.0), "-", "road friction", default=None)
+    grade_pct: float = param(
+        between(-50.0, 50.0), "%", "road grade along the start heading (+: uphill)", default=0.0
+    )
+    bank_deg: float = param(
+        between(-30.0, 30.0), "deg", "road bank across it (+: the left side higher)", default=0.0
+    )
 
 
 # -- the scenario -------------------------------------------------------------------------
@@ -81,6 +88,10 @@ class Scenario:
     mu: float | None
     params: Any
     path: Path
+    grade_pct: float = 0.0
+    """Road grade, % (rise over run × 100) along the start heading; + uphill."""
+    bank_deg: float = 0.0
+    """Road bank, deg, across the start heading; + the left side higher."""
 
     @property
     def kind(self) -> Maneuver:
@@ -98,8 +109,12 @@ class Scenario:
         return min(p.amplitude_a * a_ref, p.max_amplitude_deg), a_ref
 
     def driver(self, vehicle: Vehicle) -> DriverInput:
-        """The driver inputs of this scenario for ``vehicle``."""
-        return self.kind.driver(self, vehicle)
+        """The driver inputs of this scenario for ``vehicle`` (on its road's grade and bank)."""
+        driver = self.kind.driver(self, vehicle)
+        if self.grade_pct or self.bank_deg:
+            grade, bank = self.grade_pct / 100.0, math.tan(math.radians(self.bank_deg))
+            driver = dataclasses.replace(driver, grade=grade, bank=bank)
+        return driver
 
     def evaluate(self, trace: Trace, truth: TruthTrace | None, vehicle: Vehicle) -> dict[str, Any]:
         """Metrics and verdict from the recorded CAN signals (and the plant's truth if needed)."""
@@ -150,4 +165,6 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         header.mu,
         params,
         path,
+        header.grade_pct,
+        header.bank_deg,
     )

@@ -10,9 +10,17 @@ transfer (a 1 ms lag instead of an algebraic loop).
 Integration is semi-implicit Euler at a fixed step: body velocities first, then the pose from
 the new velocities. Each wheel's spin is integrated linearly implicitly (the tire's slip
 stiffness enters the denominator), so a wheel at low speed or under a locking brake stays
-stable at 1 ms; a brake torque larger than the tire torque holds a wheel at zero spin (locked)
-instead of reversing it. Slips divide by max(|v|, 0.5 m/s), so standstill is finite. The model
-drives forwards only: when the car comes to rest it stays there.
+stable at 1 ms. The brake is a friction torque: it opposes the wheel's spin, stops a wheel at
+zero instead of reversing it, and holds a wheel at rest while the other torques on it are
+smaller than the brake's. Slips divide by max(|v|, 0.5 m/s), so standstill is finite.
+
+The car moves in any direction: vx < 0 (rolling backwards, β beyond ±90°) and a full spin are
+ordinary states, wheels may spin backwards, and nothing freezes: a braked car comes to rest
+because its locked tires' forces oppose every sliding velocity (below 0.5 m/s they act like a
+stiff damper). Rolling resistance and drag oppose the direction of travel. On a road with
+grade or bank (:class:`~plant.models.state.Inputs`), gravity's in-plane components act on the
+body and its normal component sets the loads; ``ax``/``ay`` of the state are the specific
+force (tires and resistance over mass), what an accelerometer reads.
 """
 
 from __future__ import annotations
@@ -28,8 +36,9 @@ from espsim.plant.vehicle import Vehicle
 
 V_EPS = 0.5
 """m/s: the smallest speed slips are divided by."""
-V_STOP = 0.05
-"""m/s: below this, with brakes applied and no steering drive, the car is at rest."""
+V_ROLL = 0.05
+"""m/s: below this speed rolling resistance fades linearly to zero (it opposes motion, it
+never drives the car backwards)."""
 
 
 _WheelRow = tuple[float, float, float, float, float, float]
@@ -64,6 +73,26 @@ def _lift(front: float, rear: float, lat_f: float, lat_r: float) -> tuple[float,
     lat_f += direction * move
     lat_r += direction * min(excess - move, room_r)
     return lat_f, lat_r
+
+
+def gravity_in_plane(grade: float, bank: float, psi: float) -> tuple[float, float]:
+    """Gravity's components along the body's x and y axes on a plane road, m/s².
+
+    The road is the plane z = grade·X + bank·Y (slopes as rise over run); world X, Y and the
+    heading ψ (rad) are taken in the plane, with X along its steepest rise in the X–Z plane.
+    Exact for any slope: along X the component is −g·sin(atan(grade)).
+    """
+    m = math.sqrt(1.0 + grade * grade)
+    n = math.sqrt(1.0 + grade * grade + bank * bank)
+    g1 = -GRAVITY * grade / m  # along the in-plane X direction
+    g2 = -GRAVITY * bank / (n * m)  # along the in-plane direction across it
+    c, s = cos(psi), sin(psi)
+    return c * g1 + s * g2, c * g2 - s * g1
+
+
+def normal_share(grade: float, bank: float) -> float:
+    """The share of the car's weight the road carries normal to itself (1 on a flat road)."""
+    return 1.0 / math.sqrt(1.0 + grade * grade + bank * bank)
 
 
 class FourWheel:
@@ -110,13 +139,16 @@ class FourWheel:
         return VehicleState(speed_mps, 0.0, 0.0, 0.0, 0.0, 0.0, (w, w, w, w))
 
     # -- tire forces -----------------------------------------------------------------------
-    def loads(self, ax: float, ay: float) -> Wheels:
+    def loads(self, ax: float, ay: float, normal: float = 1.0) -> Wheels:
         """Wheel loads with longitudinal and lateral transfer, N: never negative, and always
-        summing to m·g. A wheel that would carry less than nothing lifts: the axle's lateral
-        transfer stops at its whole load (inner wheel 0) and the rest of the roll moment goes
-        to the other axle; an axle lifted by braking or accelerating gives its load to the
-        other one. Until a wheel lifts, the plain transfer terms (bit for bit as before)."""
+        summing to m·g·``normal`` (the road's :func:`normal_share`). A wheel that would carry
+        less than nothing lifts: the axle's lateral transfer stops at its whole load (inner
+        wheel 0) and the rest of the roll moment goes to the other axle; an axle lifted by
+        braking or accelerating gives its load to the other one. Until a wheel lifts, the plain
+        transfer terms (bit for bit as before)."""
         f0, _, r0, _ = self.static_fz
+        if normal != 1.0:
+            f0, r0 = f0 * normal, r0 * normal
         lon = self.long_transfer * ax
         front = f0 - lon  # per wheel of the axle
         rear = r0 + lon
@@ -147,7 +179,10 @@ class FourWheel:
         delta = u.steer_rad
         cd, sd = cos(delta), sin(delta)
         mus = u.mu or self.default_mu
-        fzs = self.loads(s.ax, s.ay)
+        if u.grade != 0.0 or u.bank != 0.0:
+            fzs = self.loads(s.ax, s.ay, normal_share(u.grade, u.bank))
+        else:
+            fzs = self.loads(s.ax, s.ay)
         radius, inertia = self.radius, self.inertia
         pacejka, sat = self.pacejka, self.alpha_sat
         shape, curvature = self.shape, self.curvature
@@ -200,30 +235,40 @@ class FourWheel:
             mz += xi * by - yi * bx
             brake = torque_per_bar[i] * brake_bar[i]
             braking = braking or brake > 0.0
-            # J ω̇ = T_drive − Fx·R − T_brake ; ∂(ω̇)/∂ω = −R² (dFx/dκ) / (J·vden)
-            rate = (drive[i] - fx * radius - brake) / inertia
+            # J ω̇ = T_drive − Fx·R ∓ T_brake ; ∂(ω̇)/∂ω = −R² (dFx/dκ) / (J·vden)
+            net = drive[i] - fx * radius
+            w0 = omega[i]
+            if w0 > 0.0 or (w0 == 0.0 and net > brake):
+                rate = (net - brake) / inertia  # spinning (or breaking away) forwards
+            elif w0 < 0.0 or net < -brake:
+                rate = (net + brake) / inertia  # spinning (or breaking away) backwards
+            else:
+                continue  # at rest, held by the brake: ω stays 0
             stiff = radius * radius * dfx / (inertia * vden)
-            w = omega[i] + dt * rate / (1.0 + dt * stiff)
-            if w > 0.0:  # a brake holds the wheel, never reverses it
-                omega_new[i] = w
+            w = w0 + dt * rate / (1.0 + dt * stiff)
+            if brake > 0.0 and w * w0 < 0.0:
+                w = 0.0  # the brake stops the wheel; it never reverses it
+            omega_new[i] = w
         return fx_body, fy_body, mz, omega_new, braking
 
     # -- integration -----------------------------------------------------------------------
     def step(self, s: VehicleState, u: Inputs, dt: float) -> VehicleState:
         """Advance by ``dt`` seconds (semi-implicit Euler; wheels linearly implicit)."""
-        fx_body, fy_body, mz, omega_new, braking = self._wheel_pass(s, u, dt)
+        fx_body, fy_body, mz, omega_new, _ = self._wheel_pass(s, u, dt)
         vx, vy, r = s.vx, s.vy, s.r
         resist = 0.0
-        if vx > 0.0:
+        if vx > V_ROLL:  # (bit for bit the forward-only model's resistance above V_ROLL)
             resist = self.rolling + self.drag * vx * vx
+        elif vx != 0.0:
+            resist = self.rolling * max(-1.0, vx / V_ROLL) + self.drag * vx * abs(vx)
         ax = (fx_body - resist) / self.mass
         ay = fy_body / self.mass
-        vx_n = vx + dt * (ax + vy * r)
-        vy_n = vy + dt * (ay - vx * r)
+        gx = gy = 0.0
+        if u.grade != 0.0 or u.bank != 0.0:
+            gx, gy = gravity_in_plane(u.grade, u.bank, s.psi)
+        vx_n = vx + dt * (ax + gx + vy * r)
+        vy_n = vy + dt * (ay + gy - vx * r)
         r_n = r + dt * (mz + u.yaw_moment_nm) / self.iz
-        if vx_n < V_STOP and braking:
-            vx_n = vy_n = r_n = 0.0
-            omega_new = [0.0, 0.0, 0.0, 0.0]
         psi_n = s.psi + dt * r_n
         c, sn = cos(psi_n), sin(psi_n)
         x_n = s.x + dt * (vx_n * c - vy_n * sn)

@@ -29,16 +29,21 @@ class VehicleState(NamedTuple):
     omega: Wheels
     """Wheel spin rates, rad/s, FL FR RL RR."""
     ax: float = 0.0
-    """Body-frame longitudinal acceleration of the last step, m/s² (v̇x − vy·r)."""
+    """Body-frame longitudinal specific force of the last step, m/s²: what an accelerometer
+    reads (v̇x − vy·r on a flat road; minus gravity's in-plane component on a slope)."""
     ay: float = 0.0
-    """Body-frame lateral acceleration of the last step, m/s² (v̇y + vx·r)."""
+    """Body-frame lateral specific force of the last step, m/s² (v̇y + vx·r on a flat road)."""
 
     @property
     def side_slip(self) -> float:
-        """Side-slip angle β = atan(vy / vx), rad."""
+        """Side-slip angle β = atan2(vy, vx), rad, in (−π, π]: beyond ±π/2 the car travels
+        backwards; 0 below 1 cm/s (at rest the direction of travel is undefined)."""
         import math
 
-        return math.atan2(self.vy, self.vx) if self.vx > 0 else 0.0
+        vx, vy = self.vx, self.vy
+        if abs(vx) + abs(vy) < 0.01:
+            return 0.0
+        return math.atan2(vy, vx)
 
 
 class Inputs(NamedTuple):
@@ -54,3 +59,8 @@ class Inputs(NamedTuple):
     """Tire-road friction per wheel; None = the vehicle's default road."""
     drive_nm: Wheels = ZERO4
     """Drive torque at each wheel from the drivetrain, N·m (positive drives forwards)."""
+    grade: float = 0.0
+    """Road slope along world X, rise over run (0.05 = 5 % uphill towards +X)."""
+    bank: float = 0.0
+    """Road cross slope along world Y, rise over run (positive: the +Y side, left at ψ = 0,
+    is higher)."""

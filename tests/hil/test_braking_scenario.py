@@ -5,8 +5,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from espsim.dbc.errors import ParameterError
 from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 from espsim.hil.loop.rig import resolve
 from espsim.hil.loop.run import RunConfig, run_lockstep
@@ -73,3 +75,37 @@ def test_without_a_friction_change_the_turn_stays_steady(tmp_path: Path) -> None
     noise = load_vehicle("sedan").sensors.yaw_rate.noise_std  # deg/s
     rise = m["yaw_rate_peak_after_deg_s"] - m["yaw_rate_before_deg_s"]  # type: ignore[operator]
     assert rise < 4 * noise
+
+
+def test_split_mu_braking_measures_a_car_that_spins_until_it_really_stops() -> None:
+    setup = resolve("split-mu-braking", "sedan")
+    cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, esp=False, bus="inproc")
+    result = run_lockstep(cfg)
+    m = metrics(cfg, result)["metrics"]
+    t, vx, vy, r = (result.truth.array(k) for k in ("t", "vx", "vy", "r"))
+    x, y = result.truth.array("x"), result.truth.array("y")
+    assert m["stopped"] is True
+    stop = int(np.searchsorted(t, m["stopping_time_s"]))
+    assert np.hypot(vx[stop:], vy[stop:]).max() < 0.1 and np.abs(r[stop:]).max() < 0.02
+    assert np.hypot(vx[stop - 20], vy[stop - 20]) > 0.1  # it was moving just before
+    assert vx.min() < 0.0  # it travelled backwards during the spin: no freeze at vx = 0
+    path = np.hypot(np.diff(x[: stop + 1]), np.diff(y[: stop + 1])).sum()
+    assert m["stopping_distance_m"] == pytest.approx(path)
+    assert m["stopping_distance_m"] > x[stop] - x[0]  # the path, longer than the advance
+
+
+def test_grade_and_bank_are_scenario_parameters(tmp_path: Path) -> None:
+    text = load_scenario("straight-braking").path.read_text()
+    hill = tmp_path / "hill.toml"
+    hill.write_text(text.replace("mu = 0.9\n", "mu = 0.9\ngrade_pct = 8.0\nbank_deg = 3.0\n"))
+    scenario = load_scenario(hill)
+    driver = scenario.driver(load_vehicle("sedan"))
+    assert driver.grade == pytest.approx(0.08)
+    assert driver.bank == pytest.approx(np.tan(np.radians(3.0)))
+    steep = tmp_path / "steep.toml"
+    steep.write_text(text.replace("mu = 0.9\n", "mu = 0.9\ngrade_pct = 80.0\n"))
+    with pytest.raises(ParameterError, match="grade_pct"):
+        load_scenario(steep)
+    flat, up = _run("straight-braking"), _run(hill)
+    # uphill the car stops sooner (gravity helps the brakes)
+    assert up["stopping_distance_m"] < flat["stopping_distance_m"]  # type: ignore[operator]

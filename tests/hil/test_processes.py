@@ -222,8 +222,6 @@ def test_python_can_logger_records_the_traffic_at_the_dbc_rates(
     assert "SAS_SteeringWheelAngle: 40.0 deg" in decoded.stdout
 
 
-@pytest.mark.processes
-@pytest.mark.realtime
 def _everything_went_to_the_logger(line: str) -> bool:
     """A stats line of ``espsim bus`` with the plant gone and every frame it sent handed to
     the logger's socket."""
@@ -236,10 +234,17 @@ def _everything_went_to_the_logger(line: str) -> bool:
     )
 
 
+@pytest.mark.processes
+@pytest.mark.realtime
 def test_ctrl_c_stops_everything(tmp_path: Path) -> None:
     with _live_run(tmp_path, start_new_session=True) as proc:
+
+        def started() -> bool:  # a forked child shows its parent's command line until exec
+            kids = _children(proc.pid)
+            return len(kids) >= 3 and any(" ecu " in command_line(k) for k in kids)
+
         with contextlib.suppress(AssertionError):
-            wait_until(lambda: len(_children(proc.pid)) >= 3, STARTUP_S, "3 children")
+            wait_until(started, STARTUP_S, "3 children, one of them the ECU")
         kids = _children(proc.pid)
         assert len(kids) == 3
         _wait_until_the_ecu_sends(next(k for k in kids if " ecu " in command_line(k)))

@@ -100,7 +100,7 @@ def test_braking_while_coasting_only_decelerates() -> None:
             assert all(math.isfinite(v) for v in (s.vx, s.vy, s.r, *s.omega))
             speeds.append(s.vx)
     assert all(b <= a + 1e-12 for a, b in itertools.pairwise(speeds))
-    assert s.vx == 0.0  # came to rest and stayed there
+    assert abs(s.vx) < 1e-6 and s.omega == (0.0, 0.0, 0.0, 0.0)  # at rest, wheels held
     assert speeds[1000] < 25.0 - 2.0
 
 

@@ -4,7 +4,11 @@
 (issue 12), regenerated since for deliberate changes (issue 13): exact sensor latency (the
 sedan's delayed IMU signals: its three runs' logs changed, the ESP-off and split-μ true states
 did not), then the wheel-speed sensors' minimum reading (0.1 km/h: the two sedan runs that
-come near standstill changed their logs only; states and metrics did not). A change that
+come near standstill changed their logs only; states and metrics did not), then motion in
+every direction (no freeze at vx < 0.05 m/s, wheels may spin backwards; split-μ braking runs
+10 s instead of 7 so the spinning car comes to rest): the ESP-off sine with dwell changed its
+log and states from 5.28 s on (the spun car's wheels turn backwards; metrics unchanged) and
+the split-μ run changed everything; the other three runs did not move. A change that
 moves a frame by one bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
