@@ -178,3 +178,45 @@ class PathFollower:
         delta = math.atan2(2.0 * self.wheelbase_m * math.sin(alpha), d)
         angle = math.degrees(delta) * self.steering_ratio
         return max(-self.max_deg, min(self.max_deg, angle))
+
+
+@dataclass(frozen=True)
+class CircleFollower:
+    """Pure-pursuit driver on a circle of ``radius_m`` through the origin, tangent to +X and
+    turning left (``sign`` +1) or right (−1): aims at the point ``preview_s`` ahead along the
+    circle (any number of laps), with :class:`PathFollower`'s steering law."""
+
+    radius_m: float
+    wheelbase_m: float
+    steering_ratio: float
+    sign: float = 1.0
+    preview_s: float = 1.0
+    min_preview_m: float = 5.0
+    max_deg: float = 500.0
+
+    def __call__(self, t: float, s: VehicleState) -> float:
+        radius, sign = self.radius_m, self.sign
+        d = max(self.min_preview_m, abs(s.vx) * self.preview_s)
+        cy = sign * radius  # the centre is at (0, cy)
+        around = math.atan2(s.y - cy, s.x) + sign * d / radius
+        tx, ty = radius * math.cos(around), cy + radius * math.sin(around)
+        alpha = math.atan2(ty - s.y, tx - s.x) - s.psi
+        delta = math.atan2(2.0 * self.wheelbase_m * math.sin(alpha), math.hypot(tx - s.x, ty - s.y))
+        angle = math.degrees(delta) * self.steering_ratio
+        return max(-self.max_deg, min(self.max_deg, angle))
+
+
+@dataclass
+class HeldAfter:
+    """A closed-loop driver who holds the steering wheel still from ``hold_s`` on (ISO 7975:
+    the wheel is fixed when braking starts): before it ``follower`` steers, after it the angle
+    of the last step before ``hold_s`` stays."""
+
+    follower: Steering
+    hold_s: float
+    _held: float = 0.0
+
+    def __call__(self, t: float, s: VehicleState) -> float:
+        if t < self.hold_s:
+            self._held = self.follower(t, s)
+        return self._held

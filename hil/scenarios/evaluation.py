@@ -299,3 +299,49 @@ def mu_jump(
         "lat_accel_end_mps2": float(ay[-max(1, int(before.sum())) :].mean()),
         "max_side_slip_after_deg": float(np.degrees(np.abs(side_slip_rad[truth_after]).max())),
     }
+
+
+def braking_in_turn(
+    t: np.ndarray,
+    vx: np.ndarray,
+    vy: np.ndarray,
+    r: np.ndarray,
+    psi: np.ndarray,
+    beta: np.ndarray,
+    imu_t: np.ndarray,
+    yaw_rate_deg_s: np.ndarray,
+    ay: np.ndarray,
+    brake_start_s: float,
+    after_s: float = 1.0,
+    window_s: float = 0.2,
+) -> dict[str, Any]:
+    """ISO 7975 braking in a turn: the steady state before the brake (yaw rate and ay from the
+    IMU averaged over ``window_s``; speed and the path's radius, speed over the rate of the
+    course angle ψ + β, from the truth) against the car
+    ``after_s`` later: yaw-rate and ay ratios, mean deceleration, and the heading deviation
+    ψ(t0 + Δt) − ψ(t0) − r(t0)·Δt (positive: the car turned in more than it was turning)."""
+    t0, t1 = brake_start_s, brake_start_s + after_s
+    if t[-1] < t1:
+        return {"reason": f"the run ended before {t1:g} s"}
+    before = (imu_t >= t0 - window_s) & (imu_t < t0)
+    r0 = float(yaw_rate_deg_s[before].mean())
+    ay0 = float(ay[before].mean())
+    r1 = _value_at(imu_t, yaw_rate_deg_s, t1)
+    ay1 = _value_at(imu_t, ay, t1)
+    speed = np.hypot(vx, vy)
+    v0, v1 = _value_at(t, speed, t0), _value_at(t, speed, t1)
+    psi0, psi1 = _value_at(t, psi, t0), _value_at(t, psi, t1)
+    course = psi + beta
+    course_rate = (_value_at(t, course, t0) - _value_at(t, course, t0 - window_s)) / window_s
+    after = t >= t0
+    return {
+        "speed_at_brake_kph": v0 * KPH_PER_MPS,
+        "yaw_rate_before_deg_s": r0,
+        "lat_accel_before_mps2": ay0,
+        "radius_before_m": v0 / abs(course_rate) if course_rate else None,
+        "mean_deceleration_mps2": (v0 - v1) / after_s,
+        "yaw_rate_ratio": r1 / r0 if r0 else None,
+        "lat_accel_ratio": ay1 / ay0 if ay0 else None,
+        "heading_deviation_deg": math.degrees(psi1 - psi0) - r0 * after_s,
+        "max_side_slip_after_deg": float(np.degrees(np.abs(beta[after]).max())),
+    }

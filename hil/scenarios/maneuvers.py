@@ -16,6 +16,8 @@ from espsim.dbc.paramfile import above_below, between, non_negative, param, posi
 from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios import evaluation
+from espsim.hil.scenarios.kind import Maneuver, entry_speed_mps, road_mu
+from espsim.hil.scenarios.turn_braking import BRAKING_IN_TURN
 from espsim.plant.driver import (
     DriverInput,
     MuChange,
@@ -96,23 +98,8 @@ class MuJumpParams:
     )
 
 
-@dataclass(frozen=True)
-class Maneuver:
-    params: type
-    driver: Callable[[Scenario, Vehicle], DriverInput]
-    evaluate: Callable[[Scenario, Trace, TruthTrace | None, Vehicle], dict[str, Any]]
-    description: str
-
-
-def _speed(s: Scenario) -> float:
-    return s.initial_speed_kph / KPH_PER_MPS
-
-
-def _mu(s: Scenario) -> Callable[[float], Any]:
-    if s.mu is None:
-        return lambda t: None
-    mu = s.mu
-    return lambda t: (mu, mu, mu, mu)
+_speed = entry_speed_mps
+_mu = road_mu
 
 
 def _can(trace: Trace) -> dict[str, np.ndarray]:
@@ -352,6 +339,7 @@ MANEUVERS: dict[str, Maneuver] = {
         _mu_jump_eval,
         "the road friction changes under the car: yaw rate, ay and side slip around it",
     ),
+    "braking-in-turn": BRAKING_IN_TURN,
 }
 
 

@@ -26,10 +26,10 @@ from espsim.dbc.paramfile import (
     resolve,
 )
 from espsim.hil.report.trace import Trace, TruthTrace
+from espsim.hil.scenarios.kind import Maneuver
 from espsim.hil.scenarios.maneuvers import (  # re-exported: the kinds and their parameters
     MANEUVERS,
     DoubleLaneChangeParams,
-    Maneuver,
     SineWithDwellParams,
     SlowlyIncreasingSteerParams,
     SplitMuParams,

@@ -109,3 +109,23 @@ def test_grade_and_bank_are_scenario_parameters(tmp_path: Path) -> None:
     flat, up = _run("straight-braking"), _run(hill)
     # uphill the car stops sooner (gravity helps the brakes)
     assert up["stopping_distance_m"] < flat["stopping_distance_m"]  # type: ignore[operator]
+
+
+def test_braking_in_a_turn_holds_the_steering_wheel_and_judges_one_second_later() -> None:
+    setup = resolve("braking-in-turn", "sedan")
+    cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, esp=False, bus="inproc")
+    result = run_lockstep(cfg)
+    m = metrics(cfg, result)["metrics"]
+    p = setup.scenario.params
+    t, x, y = (result.truth.array(k) for k in ("t", "x", "y"))
+    held = result.truth.array("swa")[t >= p.brake_start_s]
+    assert np.ptp(held) == 0.0  # fixed from the brake on, not steering
+    assert abs(held[0]) > 10.0  # and held where the circle needed it
+    on_circle = (t > 2.0) & (t < p.brake_start_s)  # the driver keeps it on the 100 m circle
+    distance = np.hypot(x[on_circle], y[on_circle] - p.radius_m)
+    assert distance == pytest.approx(np.full_like(distance, p.radius_m), rel=0.03)
+    speed = np.hypot(result.truth.array("vx"), result.truth.array("vy"))
+    i0, i1 = np.searchsorted(t, [p.brake_start_s, p.brake_start_s + p.after_s])
+    assert m["mean_deceleration_mps2"] == pytest.approx((speed[i0] - speed[i1]) / p.after_s, 0.02)
+    assert m["speed_at_brake_kph"] == pytest.approx(speed[i0] * KPH_PER_MPS, rel=0.01)
+    assert m["yaw_rate_before_deg_s"] > 0.0  # a left circle
