@@ -51,6 +51,8 @@ COMPILED = [
     "ecu/speed.py",
     # the plant: every 1 ms step
     "plant/driver.py",
+    "plant/drivetrain.py",
+    "plant/ems.py",
     "plant/hydraulics.py",
     "plant/node.py",
     "plant/sensors.py",

@@ -5,9 +5,10 @@ ECUs synchronise their task to a sensor cluster; the 10 ms grid (stretched by 20
 fallback when it does not come. Without it the task is purely time-triggered.
 
 Each cycle: apply timeouts, turn the usable messages into :class:`~ecu.esp.EspInputs`, run
-:class:`~ecu.esp.EspFunction`, send ``ESP_BrakeRequest`` (every cycle), ``ESP_Status`` (every
-2nd) and ``ESP_Monitor`` (every 10th). The compute time of every cycle is measured; a cycle
-that takes longer than its period, or starts a period late, is a deadline overrun.
+:class:`~ecu.esp.EspFunction`, send ``ESP_BrakeRequest`` and ``ESP_EngineRequest`` (every
+cycle), ``ESP_Status`` (every 2nd) and ``ESP_Monitor`` (every 10th). The compute time of every
+cycle is measured; a cycle that takes longer than its period, or starts a period late, is a
+deadline overrun.
 """
 
 from __future__ import annotations
@@ -76,7 +77,8 @@ class EcuNode:
         self._max_since_monitor = 0.0
         net = codec.network
         self._specs = {
-            name: net.message(name) for name in ("ESP_BrakeRequest", "ESP_Status", "ESP_Monitor")
+            name: net.message(name)
+            for name in ("ESP_BrakeRequest", "ESP_EngineRequest", "ESP_Status", "ESP_Monitor")
         }
         self._invalid_wheel = [
             net.message("WSS_WheelSpeeds").signal(f"WSS_Speed{w}").to_physical(8191) for w in WHEELS
@@ -213,6 +215,12 @@ class EcuNode:
                 "BrkReq_PressureRL": p[2],
                 "BrkReq_PressureRR": p[3],
             },
+        )
+        reduction = out.torque_reduction_pct
+        self._send(
+            "ESP_EngineRequest",
+            now,
+            {"EngReq_Active": int(reduction > 0.0), "EngReq_TorqueReduction": reduction},
         )
         if self.cycles % 2 == 0:
             self._send(

@@ -33,7 +33,10 @@ class DriverInput:
     """Initial speed, steering-wheel angle, driver brake pressure and road friction over time.
 
     ``steering_wheel_deg`` is an open-loop profile of time; ``follower``, when given, steers from
-    the car's state instead (a path-following driver) and takes precedence.
+    the car's state instead (a path-following driver) and takes precedence. ``throttle_pct``
+    is the accelerator pedal (0…100 %); None (the default) leaves the drivetrain disengaged
+    (clutch open, engine idling): no drive and no engine drag, the car coasts freely. A
+    profile, even a constant 0, engages it, so lifting off brakes with the engine's drag.
     """
 
     name: str
@@ -43,6 +46,7 @@ class DriverInput:
     brake_bar: Profile = no_input
     mu: Callable[[float], Wheels | None] = field(default=road_default)
     follower: Steering | None = None
+    throttle_pct: Profile | None = None
 
 
 @dataclass(frozen=True)

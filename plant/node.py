@@ -1,4 +1,4 @@
-"""The plant as a CAN node: sensors out (SAS, IMU, WSS, HCU frames), brake requests in.
+"""The plant as a CAN node: sensors out (SAS, IMU, WSS, HCU, EMS frames), ESP requests in.
 
 A thin layer: frames in → codec → :class:`~plant.simulation.PlantSimulation` → sensors →
 codec → frames out. ``poll(now)`` is driven by a clock (real time or stepped by a harness).
@@ -15,13 +15,20 @@ import can
 from espsim.dbc import Codec, MessageStatus
 from espsim.dbc.spec import MessageSpec
 from espsim.dbc.units import KPH_PER_MPS
+from espsim.plant import ems
 from espsim.plant.models.state import WHEEL_NAMES
 from espsim.plant.sensors import Sensor
 from espsim.plant.simulation import PlantSimulation
 from espsim.plant.vehicle import SensorError
 
 REQUEST = "ESP_BrakeRequest"
-TRANSMITTED = ("SAS_SteeringAngle", "IMU_YawRateAccel", "WSS_WheelSpeeds", "HCU_BrakePressure")
+TRANSMITTED = (
+    "SAS_SteeringAngle",
+    "IMU_YawRateAccel",
+    "WSS_WheelSpeeds",
+    "HCU_BrakePressure",
+    ems.MESSAGE,  # the engine ECU (EMS), last: the others keep their slots
+)
 
 
 class PlantNode:
@@ -52,6 +59,7 @@ class PlantNode:
         self._next_send = 0.0
         """The earliest of ``_next_due``, s."""
         self._request_id = net.message(REQUEST).frame_id
+        self._engine_request_id = net.message(ems.REQUEST).frame_id
         errors = sim.vehicle.sensors
 
         def sensor(message: str, signal: str, error: SensorError) -> Sensor:
@@ -108,11 +116,15 @@ class PlantNode:
         return self._next_send
 
     def on_frame(self, msg: can.Message, now: float) -> None:
-        """Check one frame; a valid brake request goes to the hydraulics."""
+        """Check one frame; a valid brake request goes to the hydraulics, a valid torque
+        request to the engine ECU."""
         status = self.rx.receive(msg, now)
-        if status in (MessageStatus.OK, MessageStatus.LOST_FRAMES) and (
-            msg.arbitration_id == self._request_id
-        ):
+        if status not in (MessageStatus.OK, MessageStatus.LOST_FRAMES):
+            return
+        if msg.arbitration_id == self._engine_request_id:
+            e = self.rx[ems.REQUEST].values
+            self.sim.engine_request(now, bool(e["EngReq_Active"]), e["EngReq_TorqueReduction"])
+        elif msg.arbitration_id == self._request_id:
             v = self.rx[REQUEST].values
             self.sim.request(
                 now,
@@ -184,6 +196,9 @@ class PlantNode:
                 "HCU_PressureRL": pressure[2].measure(now, p[2]),
                 "HCU_PressureRR": pressure[3].measure(now, p[3]),
             }
+        if name == ems.MESSAGE:
+            reducing = sim.engaged and sim.torque_request.reduction_pct > 0.0
+            return ems.frame_values(sim.engine, sim.engaged, reducing)
         raise ValueError(f"the plant does not send {name}")
 
     def _send(self, spec: MessageSpec, now: float) -> None:
@@ -203,5 +218,6 @@ class PlantNode:
             "send_errors": self.send_errors,
             "received": self.rx.summary(),
             "hcu_releases": list(self.sim.watchdog.events),
+            "ems_request_timeouts": list(self.sim.torque_request.events),
             "simulated_s": self.sim.t,
         }

@@ -10,6 +10,8 @@ import math
 from collections.abc import Callable
 
 from espsim.plant.driver import DriverInput
+from espsim.plant.drivetrain import Drivetrain
+from espsim.plant.ems import TorqueRequestWatchdog
 from espsim.plant.hydraulics import RequestWatchdog, follow_pressures
 from espsim.plant.models import DEFAULT_MODEL, Inputs, VehicleModel, VehicleState, make_model
 from espsim.plant.models.state import ZERO4, Wheels
@@ -42,6 +44,8 @@ class PlantSimulation:
         self.state = self.model.initial_state(driver.initial_speed_mps)
         self.pressures: Wheels = ZERO4
         self.watchdog = RequestWatchdog(vehicle.hydraulics.request_timeout_s)
+        self.engine = Drivetrain(vehicle.drivetrain)
+        self.torque_request = TorqueRequestWatchdog(vehicle.drivetrain.request_timeout_s)
         self.inputs = Inputs()
         self.on_step: StepHook | None = None
         self._ratio = vehicle.body.steering_ratio
@@ -51,6 +55,15 @@ class PlantSimulation:
     def request(self, now: float, active: bool, pressures: Wheels) -> None:
         """A valid ESP brake request arrived at ``now`` (bar per wheel)."""
         self.watchdog.accept(now, active, pressures)
+
+    def engine_request(self, now: float, active: bool, reduction_pct: float) -> None:
+        """A valid ESP torque-reduction request arrived at ``now`` (% of the driver's torque)."""
+        self.torque_request.accept(now, active, reduction_pct)
+
+    @property
+    def engaged(self) -> bool:
+        """True when the driver uses the accelerator, so the drivetrain is in gear."""
+        return self.driver.throttle_pct is not None
 
     def steering_wheel_deg(self) -> float:
         """The driver's steering-wheel angle applied in the last step, deg."""
@@ -79,7 +92,14 @@ class PlantSimulation:
         self.pressures = follow_pressures(self.pressures, targets, dt, self.vehicle.hydraulics)
         self._swa_before, self._swa = self._swa, self._driver_angle(t)
         delta = math.radians(self._swa) / self._ratio
-        self.inputs = inputs = Inputs(delta, 0.0, self.pressures, driver.mu(t))
+        throttle = driver.throttle_pct
+        if throttle is None:  # disengaged: no drive, no drag (every scenario without a pedal)
+            inputs = Inputs(delta, 0.0, self.pressures, driver.mu(t))
+        else:
+            reduction = self.torque_request.reduction(t)
+            drive = self.engine.step(throttle(t), reduction, self.state.omega, dt)
+            inputs = Inputs(delta, 0.0, self.pressures, driver.mu(t), drive)
+        self.inputs = inputs
         self.state = self.model.step(self.state, inputs, dt)
         self.steps += 1
         self.t = self.steps * dt  # no drift from summing dt

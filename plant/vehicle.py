@@ -75,6 +75,36 @@ class Resistance:
 
 
 @dataclass(frozen=True)
+class Drivetrain:
+    """Engine and driveline (see :mod:`plant.drivetrain` for how the keys are used)."""
+
+    layout: Literal["FWD", "RWD", "AWD"] = param(doc="driven axles: front, rear or both")
+    gear_ratio: float = param(positive, "-", "the one gear the car drives in (it does not shift)")
+    final_drive_ratio: float = param(positive, "-", "differential ratio")
+    efficiency: float = param(above_below(0.0, 1.0), "-", "gearbox and differential, 0..1")
+    idle_rpm: float = param(positive, "rpm", "idle speed; below it the launch clutch slips")
+    max_rpm: float = param(positive, "rpm", "rev limit: full-load torque fades to 0 over 5 %")
+    max_torque_nm: float = param(positive, "N·m", "full-load torque plateau")
+    max_torque_from_rpm: float = param(
+        positive, "rpm", "full-load torque rises linearly from half the plateau at idle to it here"
+    )
+    max_power_kw: float = param(positive, "kW", "full-load torque is at most P/ω")
+    drag_torque_at_max_rpm_nm: float = param(
+        non_negative, "N·m", "engine drag (pedal released), linear from 0 at idle to this"
+    )
+    torque_lag_s: float = param(positive, "s", "first-order lag of the engine torque")
+    request_timeout_s: float = param(
+        positive, "s", "no valid ESP torque request for this long: the driver's torque again"
+    )
+    awd_front_share: float | None = param(
+        between(0.0, 1.0),
+        "-",
+        "AWD only (and required there): fixed share of the torque at the front axle",
+        default=None,
+    )
+
+
+@dataclass(frozen=True)
 class Road:
     mu: float = param(above_below(0.0, 2.0), "-", "default tire-road friction coefficient")
 
@@ -121,6 +151,7 @@ class Vehicle:
     tires: Tires
     brakes: Brakes
     resistance: Resistance
+    drivetrain: Drivetrain
     road: Road
     hydraulics: Hydraulics
     sensors: Sensors
@@ -162,4 +193,25 @@ def load_vehicle(name_or_path: str | Path) -> Vehicle:
     """Load a packaged vehicle by name or a TOML file by path, checking every key."""
     path = vehicle_path(name_or_path)
     data = read_toml(path)
-    return build(Vehicle, data, str(path), given={"name": path.stem})
+    vehicle = build(Vehicle, data, str(path), given={"name": path.stem})
+    _check_drivetrain(vehicle.drivetrain, str(path))
+    return vehicle
+
+
+def _check_drivetrain(d: Drivetrain, file: str) -> None:
+    """What one key cannot check alone: the AWD split and the engine's speeds."""
+    if d.layout == "AWD" and d.awd_front_share is None:
+        raise ParameterError(file, "drivetrain.awd_front_share", "missing key (AWD needs it)")
+    if d.layout != "AWD" and d.awd_front_share is not None:
+        raise ParameterError(
+            file,
+            "drivetrain.awd_front_share",
+            f"{d.awd_front_share!r}: only for layout AWD, not {d.layout}",
+        )
+    if not d.idle_rpm < d.max_torque_from_rpm < d.max_rpm:
+        raise ParameterError(
+            file,
+            "drivetrain.max_torque_from_rpm",
+            f"{d.max_torque_from_rpm!r} must be between idle_rpm ({d.idle_rpm!r}) "
+            f"and max_rpm ({d.max_rpm!r})",
+        )

@@ -75,17 +75,34 @@ FRAME_BITS_WORST = 135
 """The same with worst-case bit stuffing."""
 
 
+def frame_bits(dlc: int) -> tuple[int, int]:
+    """(nominal, worst-case stuffed) bits of a classic 11-bit-ID data frame with ``dlc`` bytes,
+    interframe space included: 47 + 8·dlc, plus one stuff bit per 4 of the 34 + 8·dlc bits
+    from the start of frame to the end of the CRC at worst (8 bytes: 111 and 135)."""
+    stuffed = 34 + 8 * dlc
+    return stuffed + 13, stuffed + 13 + (stuffed - 1) // 4
+
+
 def bus_load_line(network: Network) -> str:
     """Offered load of the cyclic messages as frames/s and share of the bitrate."""
-    rate = sum(1.0 / s.cycle_time_s for s in network.messages if s.cycle_time_s)
+    cyclic = [s for s in network.messages if s.cycle_time_s]
+    rate = sum(1.0 / s.cycle_time_s for s in cyclic if s.cycle_time_s)
     bitrate = network.bitrate
     if not bitrate:
         return f"Offered load: {rate:.0f} frames/s"
-    nominal = 100.0 * rate * FRAME_BITS_NOMINAL / bitrate
-    worst = 100.0 * rate * FRAME_BITS_WORST / bitrate
+    bits = [(frame_bits(s.length), 1.0 / s.cycle_time_s) for s in cyclic if s.cycle_time_s]
+    nominal = 100.0 * sum(n * f for (n, _), f in bits) / bitrate
+    worst = 100.0 * sum(w * f for (_, w), f in bits) / bitrate
+    lengths = sorted({s.length for s in cyclic})
+    what = (
+        f"{FRAME_BITS_NOMINAL} bits per frame"
+        if lengths == [8]
+        else f"{frame_bits(8)[0]} bits per 8-byte frame, {frame_bits(min(lengths))[0]} per "
+        f"{min(lengths)}-byte"
+    )
     return (
         f"Offered load: {rate:.0f} frames/s, {nominal:.1f} % of {bitrate // 1000} kbit/s "
-        f"({FRAME_BITS_NOMINAL} bits per frame; {worst:.1f} % with worst-case stuffing)"
+        f"({what}; {worst:.1f} % with worst-case stuffing)"
     )
 
 

@@ -13,18 +13,21 @@ from espsim import dbc
 from espsim.dbc import DBC_PATH, Codec, NetworkDefinitionError
 from espsim.dbc.spec import MessageSpec
 
-NODES = {"ESP", "SAS", "IMU", "WSS", "HCU", "DIAG"}
+NODES = {"ESP", "SAS", "IMU", "WSS", "HCU", "EMS", "DIAG"}
 
-# (message, sender, receivers that must be included, cycle time in s)
+# (message, sender, receivers that must be included, cycle time in s); 8 bytes unless in SHORT
 MESSAGES = [
     ("SAS_SteeringAngle", "SAS", {"ESP"}, 0.010),
     ("WSS_WheelSpeeds", "WSS", {"ESP"}, 0.010),
     ("IMU_YawRateAccel", "IMU", {"ESP"}, 0.010),
     ("ESP_BrakeRequest", "ESP", {"HCU"}, 0.010),
     ("HCU_BrakePressure", "HCU", {"ESP"}, 0.010),
-    ("ESP_Status", "ESP", NODES - {"ESP"}, 0.020),
+    ("ESP_Status", "ESP", NODES - {"ESP", "EMS"}, 0.020),
     ("ESP_Monitor", "ESP", {"DIAG"}, 0.100),
+    ("ESP_EngineRequest", "ESP", {"EMS"}, 0.010),
+    ("EMS_EngineTorque", "EMS", {"ESP"}, 0.010),
 ]
+SHORT = {"ESP_EngineRequest": 4}  # a reduction and a flag: 4 bytes keep the bus below 20 %
 COUNTS = {"ESP_ActiveDTCs", "ESPMon_OverrunCount"}  # plain counts: no unit
 
 # (message, signal, coarsest resolution, physical range it must cover, signed)
@@ -94,7 +97,7 @@ def test_message_contract(
     assert spec.senders == (sender,)
     assert receivers <= set(spec.receivers)
     assert spec.cycle_time_s == pytest.approx(cycle)
-    assert spec.length == 8
+    assert spec.length == SHORT.get(name, 8)
 
 
 def test_every_message_has_cycle_time_sender_comment_counter_and_crc(codec: Codec) -> None:

@@ -42,7 +42,7 @@ def test_all_single_bit_flips_exhaustively(codec: Codec) -> None:
     for spec in codec.network.messages:
         tx = codec.transmitter()
         good = tx.encode(spec.name, corner_values(spec, "alternate"))
-        for bit in range(64):
+        for bit in range(8 * spec.length):
             rx = codec.receiver()
             assert rx.receive(with_bit_flipped(good, bit), 0.0) is MessageStatus.WRONG_CRC, (
                 spec.name,
@@ -192,9 +192,9 @@ def test_garbage_never_raises(codec: Codec, arbitration_id: int, data: bytes, kn
         arbitration_id = codec.network.messages[arbitration_id % len(codec.network)].frame_id
     verdict = rx.receive(frame(arbitration_id, data), 0.0)
     assert verdict is None or isinstance(verdict, MessageStatus)
-    if known and len(data) == 8 and verdict is MessageStatus.OK:
-        spec = codec.network.by_frame_id(arbitration_id)
-        assert spec is not None and spec.e2e is not None
+    spec = codec.network.by_frame_id(arbitration_id)
+    if known and spec is not None and len(data) == spec.length and verdict is MessageStatus.OK:
+        assert spec.e2e is not None
         assert spec.e2e.crc(data) == data[0]
 
 

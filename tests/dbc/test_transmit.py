@@ -36,7 +36,7 @@ def test_round_trip_at_range_limits(codec: Codec, name: str, corner: str) -> Non
     tx, rx = codec.transmitter(), codec.receiver()
     frame = tx.encode(name, values)
     assert frame.arbitration_id == spec.frame_id and not frame.is_extended_id
-    assert frame.dlc == 8
+    assert frame.dlc == spec.length
     assert rx.receive(frame, now=1.0) is MessageStatus.OK
     _close(spec, values, rx[name].values)
 

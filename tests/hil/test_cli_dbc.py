@@ -25,14 +25,16 @@ def test_table_lists_every_message(codec: Codec, capsys: pytest.CaptureFixture[s
         assert cells[0] == f"0x{spec.frame_id:03X}"
         assert cells[2] == spec.senders[0]
         assert cells[3] == ",".join(spec.receivers)
-        assert cells[4] == "8"
+        assert cells[4] == str(spec.length)
         assert float(cells[5]) == pytest.approx(spec.cycle_time_s * 1000)  # type: ignore[operator]
         assert cells[6:] == ["yes", "(P02)"]
-    rate = sum(1 / s.cycle_time_s for s in codec.network.messages if s.cycle_time_s)
-    assert (
-        f"Offered load: {rate:.0f} frames/s, {100 * rate * 111 / 500_000:.1f} % of 500 kbit/s"
-        in out
-    )
+    cyclic = [s for s in codec.network.messages if s.cycle_time_s]
+    rate = sum(1 / s.cycle_time_s for s in cyclic)  # type: ignore[operator]
+    # 47 bits of frame, interframe space included, plus 8 per data byte
+    bits = sum((47 + 8 * s.length) / s.cycle_time_s for s in cyclic)  # type: ignore[operator]
+    load = 100 * bits / 500_000
+    assert f"Offered load: {rate:.0f} frames/s, {load:.1f} % of 500 kbit/s" in out
+    assert load < 20.0  # issue 13: the engine messages keep the offered load below 20 %
 
 
 def test_json(codec: Codec, capsys: pytest.CaptureFixture[str]) -> None:

@@ -4,7 +4,11 @@
 (issue 12), regenerated since for deliberate changes (issue 13): exact sensor latency (the
 sedan's delayed IMU signals: its three runs' logs changed, the ESP-off and split-μ true states
 did not), then the wheel-speed sensors' minimum reading (0.1 km/h: the two sedan runs that
-come near standstill changed their logs only; states and metrics did not). A change that
+come near standstill changed their logs only; states and metrics did not), then the engine ECU
+(issue 13 §4): two new messages on the bus, EMS_EngineTorque (0x0A8) and ESP_EngineRequest
+(0x098), so every run's frame count, log and metrics (frames per message) moved; the true
+states did not (the drivetrain stays disengaged without a throttle input), and with the two
+new identifiers left out each log had its old digest to the bit (checked once). A change that
 moves a frame by one bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
