@@ -15,7 +15,7 @@ from espsim.dbc.errors import ParameterError
 from espsim.dbc.paramfile import above_below, between, non_negative, param, positive
 from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
-from espsim.hil.scenarios import evaluation
+from espsim.hil.scenarios import evaluation, launch
 from espsim.plant.driver import (
     DriverInput,
     MuChange,
@@ -346,6 +346,12 @@ MANEUVERS: dict[str, Maneuver] = {
         _mu_jump_driver,
         _mu_jump_eval,
         "the road friction changes under the car: yaw rate, ay and side slip around it",
+    ),
+    "launch": Maneuver(
+        launch.LaunchParams,
+        launch.driver,
+        launch.evaluate,
+        "full throttle from standstill: driven-wheel slip, acceleration, yaw",
     ),
 }
 

@@ -65,7 +65,7 @@ SCENARIO_DIR = Path(__file__).resolve().parent
 class _Header:
     description: str = param()
     maneuver: str = param()
-    initial_speed_kph: float = param(between(1.0, 300.0), "km/h")
+    initial_speed_kph: float = param(between(0.0, 300.0), "km/h", "0: from standstill")
     duration_s: float = param(positive, "s")
     mu: float | None = param(above_below(0.0, 2.0), "-", "road friction", default=None)
 

@@ -43,6 +43,7 @@ def _ecu_alone_for_a_second() -> tuple[EcuNode, dict[str, list[float]], Receiver
 def test_frames_cycle_times_and_task_monitor() -> None:
     ecu, seen, rx = _ecu_alone_for_a_second()
     assert len(seen["ESP_BrakeRequest"]) == 101
+    assert len(seen["ESP_EngineRequest"]) == 101
     assert len(seen["ESP_Status"]) == 51
     assert len(seen["ESP_Monitor"]) == 11
     status = rx["ESP_Status"].values
@@ -163,3 +164,20 @@ def test_without_sync_the_ecu_expects_no_frame() -> None:
         ecu = EcuNode(ecu_bus, CODEC, CAL)
         ecu.poll(0.0)
         assert ecu.next_deadline_s() is None
+
+
+def test_the_torque_reduction_goes_to_the_engine_ecu_every_cycle() -> None:
+    """ESP_EngineRequest carries the reduction ESP_Status shows (issue 13 §4), every cycle:
+    the article car's sine with dwell on μ 0.35, where the ESP intervenes."""
+    from espsim.hil.loop.rig import LockstepRig, resolve
+
+    with LockstepRig(resolve("sine-with-dwell", "article")) as rig:
+        rig.run(4.0)
+        t_req, reduction = rig.trace.signal("ESP_EngineRequest", "EngReq_TorqueReduction")
+        _, active = rig.trace.signal("ESP_EngineRequest", "EngReq_Active")
+        t_status, status = rig.trace.signal("ESP_Status", "ESP_TorqueReduction")
+    assert len(t_req) == pytest.approx(2 * len(t_status), abs=2)  # 10 ms against 20 ms
+    assert status.max() > 0.0  # the ESP asked for less torque
+    by_time = dict(zip(t_req.round(4), reduction, strict=True))
+    assert all(by_time[t] == v for t, v in zip(t_status.round(4), status, strict=True))
+    assert ((reduction > 0) == (active == 1)).all()

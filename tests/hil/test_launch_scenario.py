@@ -1,0 +1,77 @@
+"""The launch scenario (issue 13 §6): full throttle from standstill spins the driven wheels on
+a slippery road, much less on a dry one."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from espsim.dbc.units import GRAVITY
+from espsim.hil.loop.rig import resolve
+from espsim.hil.loop.run import RunConfig, run_lockstep
+from espsim.hil.report.metrics import metrics
+from espsim.hil.scenarios.scenario import available_scenarios, load_scenario
+from espsim.plant.vehicle import load_vehicle
+
+TIRE_PEAK_SLIP = 0.2
+"""No passenger tire has its longitudinal force peak beyond 20 % slip (typically 8–15 %)."""
+
+
+def _run(scenario: str | Path, vehicle: str = "sedan", mu: float | None = None) -> dict:
+    setup = resolve(str(scenario), vehicle, mu=mu)
+    cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, bus="inproc")
+    report = metrics(cfg, run_lockstep(cfg))
+    assert report["verdict"] is None  # a plant-side manoeuvre: metrics, no pass or fail
+    return report["metrics"]
+
+
+@pytest.fixture(scope="module")
+def icy() -> dict:
+    return _run("launch", mu=0.2)
+
+
+@pytest.fixture(scope="module")
+def dry() -> dict:
+    return _run("launch", mu=0.9)
+
+
+def test_full_throttle_on_ice_spins_the_driven_wheels(icy: dict, dry: dict) -> None:
+    assert icy["driven_wheels"] == "FL+FR"  # the sedan is front-wheel driven
+    assert icy["driven_slip_mean"] > 5 * TIRE_PEAK_SLIP
+    assert icy["driven_slip_max"] > icy["driven_slip_mean"]
+    assert dry["driven_slip_mean"] < 0.5 * icy["driven_slip_mean"]
+
+
+def test_the_car_accelerates_at_what_its_driven_axle_can_hold(icy: dict, dry: dict) -> None:
+    vehicle = load_vehicle("sedan").body
+    front_share = vehicle.cg_to_rear_axle_m / (
+        vehicle.cg_to_front_axle_m + vehicle.cg_to_rear_axle_m
+    )
+    for mu, m in ((0.2, icy), (0.9, dry)):
+        # at most the static front load's friction (the load moves rearwards as it pulls)
+        assert 0.0 < m["mean_acceleration_mps2"] < mu * GRAVITY * front_share
+    assert dry["mean_acceleration_mps2"] > 2.5 * icy["mean_acceleration_mps2"]
+    assert dry["time_to_target_s"] < icy["time_to_target_s"]
+    assert abs(icy["heading_change_deg"]) < 0.5  # straight ahead on one friction
+
+
+def test_an_open_differential_on_split_mu_pulls_like_the_slippery_side(
+    tmp_path: Path, icy: dict
+) -> None:
+    """Equal torque to both front wheels: the wheel on ice spins and takes the engine to its
+    limit, so the wheel on asphalt gets no more than it; the car pulls as on ice, straight."""
+    text = load_scenario("launch").path.read_text()
+    split = tmp_path / "split.toml"
+    split.write_text(text + "mu_left = 0.9\nmu_right = 0.2\n")
+    m = _run(split)
+    assert m["mean_acceleration_mps2"] == pytest.approx(icy["mean_acceleration_mps2"], rel=0.25)
+    assert m["driven_slip_max"] > 5 * TIRE_PEAK_SLIP
+    assert abs(m["heading_change_deg"]) < 2.0
+
+
+def test_the_scenario_is_packaged() -> None:
+    assert "launch" in available_scenarios()
+    scenario = load_scenario("launch")
+    assert scenario.maneuver == "launch"
+    assert scenario.initial_speed_kph == 0.0

@@ -1,0 +1,195 @@
+"""The drivetrain (issue 13 §4): engine limits and lag, driven axles, lift-off drag, and the
+strictly checked ``[drivetrain]`` section."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from espsim.dbc.errors import ParameterError
+from espsim.plant.driver import DriverInput
+from espsim.plant.drivetrain import RAD_S_PER_RPM, Drivetrain
+from espsim.plant.simulation import PlantSimulation
+from espsim.plant.vehicle import VEHICLE_DIR, load_vehicle
+
+DT = 0.001
+
+
+def _engine(layout: str, share: float | None = None) -> Drivetrain:
+    params = load_vehicle("sedan").drivetrain
+    return Drivetrain(dataclasses.replace(params, layout=layout, awd_front_share=share))
+
+
+@pytest.mark.parametrize(
+    ("layout", "share", "front", "rear"),
+    [("FWD", None, 1.0, 0.0), ("RWD", None, 0.0, 1.0), ("AWD", 0.4, 0.4, 0.6)],
+)
+def test_the_torque_reaches_the_driven_wheels(
+    layout: str, share: float | None, front: float, rear: float
+) -> None:
+    engine = _engine(layout, share)
+    spin = (20.0, 20.0, 20.0, 20.0)
+    drive = (0.0, 0.0, 0.0, 0.0)
+    for _ in range(1000):  # 1 s of full throttle: the lag has settled
+        drive = engine.step(100.0, 0.0, spin, DT)
+    p = engine.params
+    total = engine.torque_nm * p.gear_ratio * p.final_drive_ratio * p.efficiency
+    assert engine.torque_nm > 100.0
+    assert sum(drive) == pytest.approx(total)
+    assert drive[0] == drive[1] == pytest.approx(0.5 * front * total)  # open differential
+    assert drive[2] == drive[3] == pytest.approx(0.5 * rear * total)
+
+
+def test_engine_speed_follows_the_driven_wheels_and_never_drops_below_idle() -> None:
+    fwd, rwd = _engine("FWD"), _engine("RWD")
+    ratio = fwd.params.gear_ratio * fwd.params.final_drive_ratio
+    assert fwd.engine_speed((30.0, 40.0, 0.0, 0.0)) == pytest.approx(35.0 * ratio)
+    assert rwd.engine_speed((30.0, 40.0, 0.0, 0.0)) == pytest.approx(fwd.idle)
+    awd = _engine("AWD", 0.4)
+    assert awd.engine_speed((10.0, 10.0, 20.0, 20.0)) == pytest.approx((4.0 + 12.0) * ratio)
+
+
+def test_full_load_torque_has_its_limits() -> None:
+    engine = _engine("FWD")
+    p = engine.params
+    speeds = [rpm * RAD_S_PER_RPM for rpm in range(0, 8000, 50)]
+    torques = [engine.full_load_nm(w) for w in speeds]
+    assert max(torques) == pytest.approx(p.max_torque_nm)
+    for w, torque in zip(speeds, torques, strict=True):
+        assert torque * w <= p.max_power_kw * 1000.0 + 1e-6  # the power limit
+    assert engine.full_load_nm(p.max_rpm * RAD_S_PER_RPM) == 0.0  # the rev limiter
+    assert engine.full_load_nm(p.idle_rpm * RAD_S_PER_RPM) == pytest.approx(0.5 * p.max_torque_nm)
+
+
+def test_engine_torque_lags_the_pedal() -> None:
+    engine = _engine("FWD")
+    spin = (30.0, 30.0, 30.0, 30.0)
+    engine.step(100.0, 0.0, spin, DT)
+    target = engine.driver_nm
+    steps = round(engine.params.torque_lag_s / DT)
+    for _ in range(steps - 1):
+        engine.step(100.0, 0.0, spin, DT)
+    assert engine.torque_nm == pytest.approx((1.0 - 1.0 / 2.718281828) * target, rel=0.01)
+
+
+def test_a_reduction_request_lowers_the_torque_but_never_the_drag() -> None:
+    engine = _engine("FWD")
+    spin = (30.0, 30.0, 30.0, 30.0)
+    for _ in range(1000):
+        engine.step(100.0, 40.0, spin, DT)
+    assert engine.torque_nm == pytest.approx(0.6 * engine.driver_nm, rel=1e-3)
+    for _ in range(1000):
+        engine.step(0.0, 40.0, spin, DT)
+    assert engine.driver_nm < 0.0
+    assert engine.torque_nm == pytest.approx(engine.driver_nm, rel=1e-3)
+
+
+def _coast(throttle: float | None) -> PlantSimulation:
+    driver = DriverInput(
+        "coast", 8.0, 2.0, throttle_pct=None if throttle is None else (lambda t: throttle)
+    )
+    sim = PlantSimulation(load_vehicle("sedan"), driver)
+    sim.advance_to(2.0)
+    return sim
+
+
+def test_engine_drag_on_lift_off_decelerates() -> None:
+    free, engaged = _coast(None), _coast(0.0)
+    assert free.inputs.drive_nm == (0.0, 0.0, 0.0, 0.0)  # disengaged: the car coasts freely
+    drive = engaged.inputs.drive_nm
+    assert drive[0] < 0.0 and drive[1] < 0.0 and drive[2:] == (0.0, 0.0)  # FWD drag
+    assert engaged.engine.torque_nm < 0.0
+    # the extra deceleration is the drag at the wheels over the car's mass (±30 %: the speed,
+    # so the drag, falls during the 2 s, and the spinning wheels take some of it)
+    vehicle = load_vehicle("sedan")
+    p, body = vehicle.drivetrain, vehicle.body
+    rpm = 8.0 / body.wheel_radius_m * p.gear_ratio * p.final_drive_ratio / RAD_S_PER_RPM
+    drag_nm = p.drag_torque_at_max_rpm_nm * (rpm - p.idle_rpm) / (p.max_rpm - p.idle_rpm)
+    wheel_n = drag_nm * p.gear_ratio * p.final_drive_ratio * p.efficiency / body.wheel_radius_m
+    expected = wheel_n / body.mass_kg
+    extra = (free.state.vx - engaged.state.vx) / 2.0
+    assert extra == pytest.approx(expected, rel=0.3)
+
+
+def test_full_throttle_accelerates_from_standstill() -> None:
+    driver = DriverInput("launch", 0.0, 2.0, throttle_pct=lambda t: 100.0)
+    sim = PlantSimulation(load_vehicle("article").with_mu(0.9), driver)
+    sim.advance_to(2.0)
+    assert sim.state.vx > 3.0
+    assert sim.inputs.drive_nm[2] > 0.0 and sim.inputs.drive_nm[0] == 0.0  # RWD
+
+
+def _variant(tmp_path: Path, old: str, new: str, vehicle: str = "sedan") -> Path:
+    text = (VEHICLE_DIR / f"{vehicle}.toml").read_text()
+    assert old in text
+    path = tmp_path / "variant.toml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key", "fragment", "vehicle"),
+    [
+        ('layout = "FWD"', 'layout = "4WD"', "drivetrain.layout", "'4WD' is not one of", "sedan"),
+        (
+            "efficiency = 0.92",
+            "efficiency = 1.5",
+            "drivetrain.efficiency",
+            "1.5 must be in (0, 1)",
+            "sedan",
+        ),
+        (
+            "max_torque_nm = 250.0",
+            "max_torque_nm = -250.0",
+            "drivetrain.max_torque_nm",
+            "-250.0 must be > 0",
+            "sedan",
+        ),
+        (
+            "gear_ratio = 3.46",
+            "gear_ratio = 3.46\ngears = 6",
+            "drivetrain.gears",
+            "unknown key (value 6)",
+            "sedan",
+        ),
+        (
+            'layout = "FWD"',
+            'layout = "FWD"\nawd_front_share = 0.5',
+            "drivetrain.awd_front_share",
+            "0.5: only for layout AWD",
+            "sedan",
+        ),
+        (
+            "awd_front_share = 0.4",
+            "",
+            "drivetrain.awd_front_share",
+            "missing key (AWD needs it)",
+            "assignment",
+        ),
+        (
+            "max_torque_from_rpm = 1500.0",
+            "max_torque_from_rpm = 7000.0",
+            "drivetrain.max_torque_from_rpm",
+            "7000.0 must be between idle_rpm",
+            "sedan",
+        ),
+        ("torque_lag_s = 0.1", "", "drivetrain.torque_lag_s", "missing key", "sedan"),
+    ],
+)
+def test_a_bad_drivetrain_key_names_file_key_and_value(
+    tmp_path: Path, old: str, new: str, key: str, fragment: str, vehicle: str
+) -> None:
+    path = _variant(tmp_path, old, new, vehicle)
+    with pytest.raises(ParameterError) as info:
+        load_vehicle(path)
+    assert info.value.file == str(path)
+    assert info.value.key == key
+    assert fragment in info.value.problem
+
+
+def test_every_packaged_vehicle_names_its_driven_axles() -> None:
+    layouts = {name: load_vehicle(name).drivetrain.layout for name in ("sedan", "article")}
+    assert layouts == {"sedan": "FWD", "article": "RWD"}
+    assert load_vehicle("assignment").drivetrain.awd_front_share == 0.4
