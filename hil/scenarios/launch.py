@@ -7,7 +7,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from espsim.dbc.errors import ParameterError
 from espsim.dbc.paramfile import above_below, between, non_negative, param, positive
 from espsim.dbc.units import KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
@@ -29,7 +28,10 @@ class LaunchParams:
     throttle_ramp_s: float = param(positive, "s", "time the pedal takes to get there")
     target_speed_kph: float = param(positive, "km/h", "the acceleration is also given up to it")
     mu_left: float | None = param(
-        above_below(0.0, 2.0), "-", "split μ: left wheels (with mu_right)", default=None
+        above_below(0.0, 2.0),
+        "-",
+        "split μ: left wheels (with mu_right; checked on loading)",
+        default=None,
     )
     mu_right: float | None = param(
         above_below(0.0, 2.0), "-", "split μ: right wheels (with mu_left)", default=None
@@ -38,8 +40,6 @@ class LaunchParams:
 
 def driver(s: Scenario, v: Vehicle) -> DriverInput:
     p: LaunchParams = s.params
-    if (p.mu_left is None) != (p.mu_right is None):
-        raise ParameterError(str(s.path), "launch.mu_left", "give both mu_left and mu_right")
 
     def throttle(t: float) -> float:
         return p.throttle_pct * min(1.0, max(0.0, (t - p.throttle_start_s) / p.throttle_ramp_s))

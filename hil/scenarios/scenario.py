@@ -141,6 +141,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise ParameterError(
             file, f"{kind}.amplitude_deg", "give exactly one of amplitude_deg and amplitude_a"
         )
+    if kind == "launch" and (params.mu_left is None) != (params.mu_right is None):
+        raise ParameterError(file, f"{kind}.mu_left", "give both mu_left and mu_right, or neither")
     return Scenario(
         path.stem,
         header.description,

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from espsim.dbc.errors import ParameterError
 from espsim.dbc.units import GRAVITY
 from espsim.hil.loop.rig import resolve
 from espsim.hil.loop.run import RunConfig, run_lockstep
@@ -75,3 +76,12 @@ def test_the_scenario_is_packaged() -> None:
     scenario = load_scenario("launch")
     assert scenario.maneuver == "launch"
     assert scenario.initial_speed_kph == 0.0
+
+
+def test_split_mu_needs_both_sides(tmp_path: Path) -> None:
+    text = load_scenario("launch").path.read_text()
+    bad = tmp_path / "one_side.toml"
+    bad.write_text(text + "mu_left = 0.9\n")
+    with pytest.raises(ParameterError) as info:
+        load_scenario(bad)
+    assert (info.value.file, info.value.key) == (str(bad), "launch.mu_left")
