@@ -66,7 +66,7 @@ SCENARIO_DIR = Path(__file__).resolve().parent
 class _Header:
     description: str = param()
     maneuver: str = param()
-    initial_speed_kph: float = param(between(1.0, 300.0), "km/h")
+    initial_speed_kph: float = param(between(0.0, 300.0), "km/h", "0: from standstill")
     duration_s: float = param(positive, "s")
     mu: float | None = param(above_below(0.0, 2.0), "-", "road friction", default=None)
     grade_pct: float = param(
@@ -156,6 +156,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise ParameterError(
             file, f"{kind}.amplitude_deg", "give exactly one of amplitude_deg and amplitude_a"
         )
+    if kind == "launch" and (params.mu_left is None) != (params.mu_right is None):
+        raise ParameterError(file, f"{kind}.mu_left", "give both mu_left and mu_right, or neither")
     return Scenario(
         path.stem,
         header.description,

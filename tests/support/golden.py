@@ -8,7 +8,11 @@ come near standstill changed their logs only; states and metrics did not), then 
 every direction (no freeze at vx < 0.05 m/s, wheels may spin backwards; split-μ braking runs
 10 s instead of 7 so the spinning car comes to rest): the ESP-off sine with dwell changed its
 log and states from 5.28 s on (the spun car's wheels turn backwards; metrics unchanged) and
-the split-μ run changed everything; the other three runs did not move. A change that
+the split-μ run changed everything; the other three runs did not move. Then the engine ECU
+(issue 13 §4): two new messages on the bus, EMS_EngineTorque (0x0A8) and ESP_EngineRequest
+(0x098), so every run's frame count, log and metrics (frames per message) moved; the true
+states did not (the drivetrain stays disengaged without a throttle input), and with the two
+new identifiers left out each log had its old digest to the bit (checked once). A change that
 moves a frame by one bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
