@@ -110,3 +110,29 @@ def rate_limit(previous: Wheels, target: Wheels, dt: float, build: float, releas
     return tuple(  # type: ignore[return-value]
         min(t, p + up) if t > p else max(t, p - down) for p, t in zip(previous, target, strict=True)
     )
+
+
+Flags = tuple[bool, bool, bool, bool]
+"""One flag per wheel, FL FR RL RR."""
+
+NO_WHEEL: Flags = (False, False, False, False)
+
+
+def brake_request(own: Wheels, master_bar: float | None) -> tuple[Flags, Wheels]:
+    """What the ESP asks of the hydraulic unit: it controls the wheels it brakes (its own
+    pressure > 0), each with target max(master-cylinder pressure, its own pressure), so it only
+    adds to what the driver applies; every other wheel is left to the driver (target 0, ignored
+    by the HCU). ``master_bar`` None (not received): taken as 0. Units: bar."""
+    if own == ZERO4:
+        return NO_WHEEL, ZERO4
+    m = master_bar or 0.0
+    p0, p1, p2, p3 = own
+    return (
+        (p0 > 0.0, p1 > 0.0, p2 > 0.0, p3 > 0.0),
+        (
+            max(m, p0) if p0 > 0.0 else 0.0,
+            max(m, p1) if p1 > 0.0 else 0.0,
+            max(m, p2) if p2 > 0.0 else 0.0,
+            max(m, p3) if p3 > 0.0 else 0.0,
+        ),
+    )

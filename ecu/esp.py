@@ -14,7 +14,16 @@ from typing import NamedTuple
 from mypy_extensions import mypyc_attr
 
 from espsim.dbc.units import GRAVITY, KPH_PER_MPS
-from espsim.ecu.allocation import ZERO4, Wheels, allocate, brake_yaw_moment, rate_limit
+from espsim.ecu.allocation import (
+    NO_WHEEL,
+    ZERO4,
+    Flags,
+    Wheels,
+    allocate,
+    brake_request,
+    brake_yaw_moment,
+    rate_limit,
+)
 from espsim.ecu.calibration import Calibration
 from espsim.ecu.control import YawController
 from espsim.ecu.diagnostics import Debounce, DtcMemory
@@ -66,19 +75,28 @@ class EspInputs(NamedTuple):
     imu: InputHealth
     wss: InputHealth
     hcu: InputHealth
+    master_cylinder_bar: float | None = None
+    """The driver's master-cylinder pressure (HCU_MasterCylinderPressure), bar."""
 
 
 class EspOutputs(NamedTuple):
     state: EspState
     warning_lamp: bool
     request_active: bool
+    """True while the ESP controls at least one wheel."""
     pressures_bar: Wheels
+    """The ESP's own pressure per wheel (what it adds for its yaw moment), bar."""
     side_slip_rad: float
     yaw_rate_ref_rad_s: float
     yaw_moment_nm: float
     speed_mps: float
     active_dtcs: int
     torque_reduction_pct: float
+    controlled: Flags = NO_WHEEL
+    """Per wheel: the ESP controls its valves (it brakes that wheel)."""
+    targets_bar: Wheels = ZERO4
+    """Per wheel: the target pressure sent to the HCU, max(master cylinder, ``pressures_bar``)
+    where controlled, else 0 (the wheel gets the driver's pressure)."""
 
 
 @mypyc_attr(allow_interpreted_subclasses=True)
@@ -202,6 +220,7 @@ class EspFunction:
                 self.requested, goal, dt, a.build_rate_bar_per_s, a.release_rate_bar_per_s
             )
         active = max(self.requested) > 0.0  # pressures are never negative
+        controlled, targets = brake_request(self.requested, inp.master_cylinder_bar)
         torque = 0.0
         if command.intervening:
             raw = cal.allocation.torque_reduction_per_nm * abs(command.mz)
@@ -218,6 +237,8 @@ class EspFunction:
             speed_mps=speed,
             active_dtcs=active_dtcs,
             torque_reduction_pct=torque,
+            controlled=controlled,
+            targets_bar=targets,
         )
 
     # -- pieces ----------------------------------------------------------------------------

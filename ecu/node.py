@@ -202,12 +202,15 @@ class EcuNode:
 
     # -- frames out ------------------------------------------------------------------------
     def _send_outputs(self, now: float, out: EspOutputs) -> None:
-        p = out.pressures_bar
+        c, p = out.controlled, out.targets_bar
         self._send(
             "ESP_BrakeRequest",
             now,
             {
-                "BrkReq_Active": int(out.request_active),
+                "BrkReq_ControlFL": int(c[0]),
+                "BrkReq_ControlFR": int(c[1]),
+                "BrkReq_ControlRL": int(c[2]),
+                "BrkReq_ControlRR": int(c[3]),
                 "BrkReq_PressureFL": p[0],
                 "BrkReq_PressureFR": p[1],
                 "BrkReq_PressureRL": p[2],

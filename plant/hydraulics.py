@@ -1,4 +1,24 @@
-"""The hydraulic control unit (HCU): wheel pressures and the brake-request watchdog. Pure."""
+"""The hydraulic control unit (HCU): valves, return pump, wheel pressures, request watchdog. Pure.
+
+The driver brakes through the master cylinder (``DriverInput.brake_bar``, bar). Per wheel the
+HCU has a normally-open inlet valve between the master cylinder and the wheel, a
+normally-closed outlet valve from the wheel to the low-pressure accumulator, and (per circuit)
+a return pump with an isolation (switch-over) valve that lets it build pressure above the
+master cylinder. Valve phases per wheel (:data:`PHASE_NAMES`):
+
+- build: inlet open, outlet closed: the wheel fills from the master cylinder (at most
+  ``build_rate_bar_per_s``) and drains back into it when the driver releases (at most
+  ``release_rate_bar_per_s``). Every wheel the ESP does not control is here: valves
+  de-energised, the driver's pressure passes.
+- pump: isolation valve closed, return pump running, inlet open: a controlled wheel rises to an
+  ESP target above the master cylinder (at most ``pump_build_rate_bar_per_s``).
+- hold: inlet and outlet closed: a controlled wheel stays at its target.
+- dump: inlet closed, outlet open: a controlled wheel falls to its target, also below the
+  master cylinder (at most ``dump_rate_bar_per_s``).
+
+In every phase the pressure follows its target with the first-order lag ``lag_s`` (line and
+caliper compliance) within the phase's rate limit, between 0 and ``max_pressure_bar``.
+"""
 
 from __future__ import annotations
 
@@ -14,9 +34,21 @@ SETTLED_BAR = 0.05
 TIME_SLACK_S = 1e-9
 """s: float slack in time comparisons, so 0.09 + 0.05 counts as exactly 50 ms later."""
 
+Controlled = tuple[bool, bool, bool, bool]
+"""Per wheel (FL FR RL RR): True while the ESP controls that wheel's valves."""
+
+NONE_CONTROLLED: Controlled = (False, False, False, False)
+
+BUILD, HOLD, DUMP, PUMP = 0, 1, 2, 3
+"""Valve phases of one wheel (see the module docstring)."""
+PHASE_NAMES = ("build", "hold", "dump", "pump")
+
+Phases = tuple[int, int, int, int]
+
 
 def follow_pressure(pressure: float, target: float, dt: float, params: HydraulicsParams) -> float:
-    """One wheel's pressure after ``dt``: first-order lag to ``target`` within the rate limits.
+    """One wheel's pressure after ``dt`` through the open inlet valve (build phase): first-order
+    lag to ``target`` within the build and release rates.
 
     The lag is applied exactly (exponential), then the change is limited to the build or
     release rate, then the result to [0, max pressure]. Within ``SETTLED_BAR`` of the target
@@ -50,7 +82,8 @@ def _follow(
 def follow_pressures(
     pressures: Wheels, targets: Wheels, dt: float, params: HydraulicsParams
 ) -> Wheels:
-    """All four wheels, FL FR RL RR (a wheel at its target stays there)."""
+    """All four wheels through their open inlet valves, FL FR RL RR (a wheel at its target
+    stays there)."""
     if pressures == targets:  # nothing to do (most of the time: all zero)
         return pressures
     decay = math.exp(-dt / params.lag_s)
@@ -67,31 +100,104 @@ def follow_pressures(
     )
 
 
+def valve_phase(pressure: float, master_bar: float, controlled: bool, target: float) -> int:
+    """The valve phase of one wheel at ``pressure`` for its command (bar)."""
+    if not controlled:
+        return BUILD
+    if abs(target - pressure) < SETTLED_BAR:
+        return HOLD
+    if target < pressure:
+        return DUMP
+    return PUMP if target > master_bar else BUILD
+
+
+class HydraulicUnit:
+    """The four wheel pressures and their valves, stepped by :meth:`step` (bar, s).
+
+    ``dt`` is fixed at construction (the plant's step), so the lag factor and the per-step
+    rate limits are worked out once.
+    """
+
+    def __init__(self, params: HydraulicsParams, dt: float) -> None:
+        self.params = params
+        self.pressures: Wheels = ZERO4
+        self.master_bar = 0.0
+        """The master-cylinder pressure of the last step, bar."""
+        self.controlled: Controlled = NONE_CONTROLLED
+        self.targets: Wheels = ZERO4
+        self._decay = math.exp(-dt / params.lag_s)
+        self._build = params.build_rate_bar_per_s * dt
+        self._release = -params.release_rate_bar_per_s * dt
+        self._pump = params.pump_build_rate_bar_per_s * dt
+        self._dump = -params.dump_rate_bar_per_s * dt
+        self._p_max = params.max_pressure_bar
+
+    def step(self, master_bar: float, controlled: Controlled, targets: Wheels) -> Wheels:
+        """One step: every wheel the ESP controls follows its target (pump above the master
+        cylinder, dump below it); every other wheel follows the master cylinder."""
+        self.master_bar = master_bar
+        self.controlled = controlled
+        self.targets = targets
+        p = self.pressures
+        if controlled == NONE_CONTROLLED and p == (master_bar, master_bar, master_bar, master_bar):
+            return p  # every wheel at the driver's pressure: nothing moves (usually all zero)
+        self.pressures = p = (
+            self._wheel(p[0], master_bar, controlled[0], targets[0]),
+            self._wheel(p[1], master_bar, controlled[1], targets[1]),
+            self._wheel(p[2], master_bar, controlled[2], targets[2]),
+            self._wheel(p[3], master_bar, controlled[3], targets[3]),
+        )
+        return p
+
+    def _wheel(self, pressure: float, master_bar: float, controlled: bool, target: float) -> float:
+        if not controlled:  # inlet open: the master cylinder's pressure
+            if pressure == master_bar and 0.0 <= pressure <= self._p_max:
+                return pressure
+            return _follow(
+                pressure, master_bar, self._decay, self._build, self._release, self._p_max
+            )
+        up = self._pump if target > master_bar else self._build
+        return _follow(pressure, target, self._decay, up, self._dump, self._p_max)
+
+    def phases(self) -> Phases:
+        """Each wheel's valve phase now (:data:`PHASE_NAMES` indexes), FL FR RL RR."""
+        p, c, t, m = self.pressures, self.controlled, self.targets, self.master_bar
+        return (
+            valve_phase(p[0], m, c[0], t[0]),
+            valve_phase(p[1], m, c[1], t[1]),
+            valve_phase(p[2], m, c[2], t[2]),
+            valve_phase(p[3], m, c[3], t[3]),
+        )
+
+
 @dataclass
 class RequestWatchdog:
-    """Takes valid brake requests; releases everything when they stop.
+    """Takes valid brake requests; hands every wheel back to the driver when they stop.
 
     Call :meth:`accept` for every request that passed the codec's checks, then
-    :meth:`targets` each step. When no valid request has arrived for longer than
-    ``timeout_s`` the active pressure targets drop to zero and the event is recorded
-    (the driver's own pressure still passes: the hydraulics never block the driver).
+    :meth:`command` each step. When no valid request has arrived for longer than
+    ``timeout_s`` no wheel is controlled any more (valves de-energised: every wheel gets the
+    master-cylinder pressure, nothing the ESP built stays) and the event is recorded.
     """
 
     timeout_s: float
     last_valid_s: float | None = None
+    controlled: Controlled = NONE_CONTROLLED
     requested: Wheels = ZERO4
+    """The ESP's target per wheel, bar (meaningful only where ``controlled``)."""
     failsafe: bool = False
     events: list[float] = field(default_factory=list)
     """Times (s) at which the watchdog released the brakes."""
 
-    def accept(self, now: float, active: bool, pressures: Wheels) -> None:
+    def accept(self, now: float, controlled: Controlled, targets: Wheels) -> None:
         """A request that passed every E2E and range check arrived at ``now``."""
         self.last_valid_s = now
-        self.requested = pressures if active else ZERO4
+        self.controlled = controlled
+        self.requested = targets
         self.failsafe = False
 
-    def targets(self, now: float, driver_bar: float = 0.0) -> Wheels:
-        """Wheel pressure targets at ``now``, bar: max(driver, ESP request)."""
+    def command(self, now: float) -> tuple[Controlled, Wheels]:
+        """Which wheels the ESP controls at ``now`` and their targets (bar)."""
         if (
             self.last_valid_s is not None
             and now - self.last_valid_s > self.timeout_s + TIME_SLACK_S
@@ -99,9 +205,6 @@ class RequestWatchdog:
             if not self.failsafe:
                 self.failsafe = True
                 self.events.append(now)
+            self.controlled = NONE_CONTROLLED
             self.requested = ZERO4
-        r = self.requested
-        d = driver_bar
-        if r is ZERO4 and d == 0.0:  # no request, no driver braking: the usual case
-            return ZERO4
-        return (max(d, r[0]), max(d, r[1]), max(d, r[2]), max(d, r[3]))
+        return self.controlled, self.requested

@@ -116,7 +116,12 @@ class PlantNode:
             v = self.rx[REQUEST].values
             self.sim.request(
                 now,
-                bool(v["BrkReq_Active"]),
+                (
+                    v["BrkReq_ControlFL"] == 1,
+                    v["BrkReq_ControlFR"] == 1,
+                    v["BrkReq_ControlRL"] == 1,
+                    v["BrkReq_ControlRR"] == 1,
+                ),
                 (
                     v["BrkReq_PressureFL"],
                     v["BrkReq_PressureFR"],

@@ -10,7 +10,7 @@ import math
 from collections.abc import Callable
 
 from espsim.plant.driver import DriverInput
-from espsim.plant.hydraulics import RequestWatchdog, follow_pressures
+from espsim.plant.hydraulics import Controlled, HydraulicUnit, Phases, RequestWatchdog
 from espsim.plant.models import DEFAULT_MODEL, Inputs, VehicleModel, VehicleState, make_model
 from espsim.plant.models.state import ZERO4, Wheels
 from espsim.plant.vehicle import Vehicle
@@ -22,7 +22,12 @@ StepHook = Callable[[float, VehicleState, Inputs], None]
 
 
 class PlantSimulation:
-    """One car driven by ``driver`` on its road; ESP brake requests enter through ``request``."""
+    """One car driven by ``driver`` on its road; ESP brake requests enter through ``request``.
+
+    The driver's ``brake_bar`` profile is the master-cylinder pressure; the
+    :class:`~plant.hydraulics.HydraulicUnit` turns it and the ESP's request into the four
+    wheel pressures.
+    """
 
     def __init__(
         self,
@@ -41,6 +46,7 @@ class PlantSimulation:
         self.steps = 0
         self.state = self.model.initial_state(driver.initial_speed_mps)
         self.pressures: Wheels = ZERO4
+        self.hcu = HydraulicUnit(vehicle.hydraulics, dt)
         self.watchdog = RequestWatchdog(vehicle.hydraulics.request_timeout_s)
         self.inputs = Inputs()
         self.on_step: StepHook | None = None
@@ -48,9 +54,18 @@ class PlantSimulation:
         self._swa = self._swa_before = self._driver_angle(0.0)
 
     # -- inputs ----------------------------------------------------------------------------
-    def request(self, now: float, active: bool, pressures: Wheels) -> None:
-        """A valid ESP brake request arrived at ``now`` (bar per wheel)."""
-        self.watchdog.accept(now, active, pressures)
+    def request(self, now: float, controlled: Controlled, targets: Wheels) -> None:
+        """A valid ESP brake request arrived at ``now``: which wheels the ESP controls and their
+        target pressures (bar; ignored where not controlled)."""
+        self.watchdog.accept(now, controlled, targets)
+
+    def master_cylinder_bar(self) -> float:
+        """The driver's master-cylinder pressure applied in the last step, bar."""
+        return self.hcu.master_bar
+
+    def valve_phases(self) -> Phases:
+        """Each wheel's valve phase now (``plant.hydraulics.PHASE_NAMES`` indexes)."""
+        return self.hcu.phases()
 
     def steering_wheel_deg(self) -> float:
         """The driver's steering-wheel angle applied in the last step, deg."""
@@ -75,8 +90,8 @@ class PlantSimulation:
     def step(self) -> None:
         """One fixed step: inputs at the current time, then model and hydraulics."""
         t, dt, driver = self.t, self.dt, self.driver
-        targets = self.watchdog.targets(t, driver.brake_bar(t))
-        self.pressures = follow_pressures(self.pressures, targets, dt, self.vehicle.hydraulics)
+        controlled, targets = self.watchdog.command(t)
+        self.pressures = self.hcu.step(driver.brake_bar(t), controlled, targets)
         self._swa_before, self._swa = self._swa, self._driver_angle(t)
         delta = math.radians(self._swa) / self._ratio
         self.inputs = inputs = Inputs(delta, 0.0, self.pressures, driver.mu(t))

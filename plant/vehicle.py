@@ -82,8 +82,18 @@ class Road:
 @dataclass(frozen=True)
 class Hydraulics:
     lag_s: float = param(positive, "s", "first-order time constant of each wheel's pressure")
-    build_rate_bar_per_s: float = param(positive, "bar/s", "fastest pressure rise")
-    release_rate_bar_per_s: float = param(positive, "bar/s", "fastest pressure fall")
+    build_rate_bar_per_s: float = param(
+        positive, "bar/s", "fastest rise through the open inlet valve (from the master cylinder)"
+    )
+    release_rate_bar_per_s: float = param(
+        positive, "bar/s", "fastest fall through the open inlet valve (back to the master cylinder)"
+    )
+    pump_build_rate_bar_per_s: float = param(
+        positive, "bar/s", "fastest rise above the master cylinder with the return pump"
+    )
+    dump_rate_bar_per_s: float = param(
+        positive, "bar/s", "fastest fall through the outlet valve (to the accumulator)"
+    )
     max_pressure_bar: float = param(positive, "bar", "highest wheel pressure")
     request_timeout_s: float = param(positive, "s", "no valid request for this long: release")
 

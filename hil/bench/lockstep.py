@@ -111,7 +111,7 @@ def direct_loop(seconds: float = 6.0) -> float:
                 health,
             ),
         )
-        sim.request(now, out.request_active, out.pressures_bar)
+        sim.request(now, out.controlled, out.targets_bar)
     return seconds / (time.perf_counter() - start)
 
 

@@ -50,7 +50,7 @@ RESOLUTIONS = [
 REQUIRED_SIGNALS = {
     "SAS_SteeringAngle": {"SAS_SteeringWheelSpeed", "SAS_Valid"},
     "IMU_YawRateAccel": {"IMU_YawRateValid", "IMU_LatAccelValid", "IMU_LongAccelValid"},
-    "ESP_BrakeRequest": {"BrkReq_Active"},
+    "ESP_BrakeRequest": {f"BrkReq_Control{w}" for w in ("FL", "FR", "RL", "RR")},
     "ESP_Status": {
         "ESP_State",
         "ESP_WarningLamp",

@@ -102,7 +102,7 @@ def test_signal_set_errors_name_the_signals(codec: Codec) -> None:
     with pytest.raises(SignalError, match="BrkReq_Counter filled in by the codec"):
         tx.encode("ESP_BrakeRequest", {**values, "BrkReq_Counter": 3})
     with pytest.raises(SignalError, match="'Maybe' is not a named value"):
-        tx.encode("ESP_BrakeRequest", {**values, "BrkReq_Active": "Maybe"})
+        tx.encode("ESP_BrakeRequest", {**values, "BrkReq_ControlFL": "Maybe"})
 
 
 def test_unknown_message_is_a_lookup_error(codec: Codec) -> None:

@@ -128,7 +128,8 @@ def test_an_exception_in_the_algorithm_means_fault_and_no_braking() -> None:
         while (msg := probe.recv(0.0)) is not None:
             rx.receive(msg, 0.0)
         assert rx["ESP_Status"].values["ESP_State"] == int(EspState.FAULT)
-        assert rx["ESP_BrakeRequest"].values["BrkReq_Active"] == 0
+        request = rx["ESP_BrakeRequest"].values
+        assert [request[f"BrkReq_Control{w}"] for w in ("FL", "FR", "RL", "RR")] == [0] * 4
 
 
 def test_a_sync_frame_handed_in_by_the_loop_starts_the_cycle() -> None:

@@ -54,8 +54,12 @@ def rig(codec: Codec) -> Iterator[tuple[PlantNode, Listener, LockstepRunner]]:
 
 
 def _request(fl: float) -> dict[str, float]:
+    """The ESP controls FL only, with target ``fl`` bar."""
     return {
-        "BrkReq_Active": 1,
+        "BrkReq_ControlFL": 1,
+        "BrkReq_ControlFR": 0,
+        "BrkReq_ControlRL": 0,
+        "BrkReq_ControlRR": 0,
         "BrkReq_PressureFL": fl,
         "BrkReq_PressureFR": 0.0,
         "BrkReq_PressureRL": 0.0,
