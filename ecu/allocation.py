@@ -117,15 +117,20 @@ Flags = tuple[bool, bool, bool, bool]
 
 NO_WHEEL: Flags = (False, False, False, False)
 
+DRIVER_BRAKING_BAR = 2.0
+"""bar: a master-cylinder reading below this is sensor noise, not the driver braking (4σ of
+the packaged vehicles' 0.5 bar pressure-sensor noise)."""
+
 
 def brake_request(own: Wheels, master_bar: float | None) -> tuple[Flags, Wheels]:
     """What the ESP asks of the hydraulic unit: it controls the wheels it brakes (its own
     pressure > 0), each with target max(master-cylinder pressure, its own pressure), so it only
     adds to what the driver applies; every other wheel is left to the driver (target 0, ignored
-    by the HCU). ``master_bar`` None (not received): taken as 0. Units: bar."""
+    by the HCU). ``master_bar`` None (not received) or below :data:`DRIVER_BRAKING_BAR`: the
+    driver is not braking. Units: bar."""
     if own == ZERO4:
         return NO_WHEEL, ZERO4
-    m = master_bar or 0.0
+    m = master_bar if master_bar is not None and master_bar >= DRIVER_BRAKING_BAR else 0.0
     p0, p1, p2, p3 = own
     return (
         (p0 > 0.0, p1 > 0.0, p2 > 0.0, p3 > 0.0),

@@ -182,10 +182,11 @@ class EcuNode:
                 None if v[name] == bad else v[name]
                 for name, bad in zip(_WHEEL_SPEEDS, self._invalid_wheel, strict=True)
             )
-        pressures = None
+        pressures = master = None
         if hcu.usable and hcu.values["HCU_Valid"] == 1:
             v = hcu.values
             pressures = (v[_PRESSURES[0]], v[_PRESSURES[1]], v[_PRESSURES[2]], v[_PRESSURES[3]])
+            master = v["HCU_MasterCylinderPressure"]
         return EspInputs(
             steering_wheel_deg=swa,
             steering_wheel_rate_deg_s=swa_rate,
@@ -198,6 +199,7 @@ class EcuNode:
             imu=_health(imu, now),
             wss=_health(wss, now),
             hcu=_health(hcu, now),
+            master_cylinder_bar=master,
         )
 
     # -- frames out ------------------------------------------------------------------------

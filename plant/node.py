@@ -71,6 +71,9 @@ class PlantNode:
             sensor("HCU_BrakePressure", f"HCU_Pressure{w}", errors.brake_pressure)
             for w in WHEEL_NAMES
         ]
+        self._master = sensor(
+            "HCU_BrakePressure", "HCU_MasterCylinderPressure", errors.brake_pressure
+        )
         self._delayed = [(sensor, truth) for sensor, truth in self._truths() if sensor.delayed]
         """Sensors with a latency, each with its true value: sampled at every step."""
 
@@ -149,6 +152,7 @@ class PlantNode:
             (self._ax, lambda: sim.state.ax),
             *((self._wheel[i], wheel(i)) for i in range(4)),
             *((self._pressure[i], pressure(i)) for i in range(4)),
+            (self._master, sim.master_cylinder_bar),
         ]
 
     # -- frames out ------------------------------------------------------------------------
@@ -184,6 +188,7 @@ class PlantNode:
             return {
                 "HCU_Valid": 1,
                 "HCU_FailSafe": int(sim.watchdog.failsafe),
+                "HCU_MasterCylinderPressure": self._master.measure(now, sim.master_cylinder_bar()),
                 "HCU_PressureFL": pressure[0].measure(now, p[0]),
                 "HCU_PressureFR": pressure[1].measure(now, p[1]),
                 "HCU_PressureRL": pressure[2].measure(now, p[2]),

@@ -109,6 +109,7 @@ def direct_loop(seconds: float = 6.0) -> float:
                 health,
                 health,
                 health,
+                hcu["HCU_MasterCylinderPressure"],
             ),
         )
         sim.request(now, out.controlled, out.targets_bar)

@@ -6,7 +6,14 @@ import math
 
 import pytest
 
-from espsim.ecu.allocation import allocate, brake_yaw_moment, rate_limit, yaw_levers
+from espsim.ecu.allocation import (
+    DRIVER_BRAKING_BAR,
+    allocate,
+    brake_request,
+    brake_yaw_moment,
+    rate_limit,
+    yaw_levers,
+)
 from espsim.ecu.calibration import load_calibration
 from espsim.ecu.diagnostics import CONFIRMED, DTCS, TEST_FAILED, DtcMemory
 from espsim.ecu.model import Bicycle
@@ -117,3 +124,16 @@ def test_dtc_memory_status_bits_and_times() -> None:
     assert snap["code"] == "U0126" and snap["test_failed"] is True
     assert DTCS["sas_lost"].number == 0xC12600  # U0126 → 0xC126, failure type 0x00
     assert DTCS["yaw_implausible"].number == 0x419600
+
+
+def test_the_brake_request_controls_only_the_braked_wheels_and_never_takes_from_the_driver() -> (
+    None
+):
+    own = (0.0, 35.0, 0.0, 8.0)
+    assert brake_request(own, None) == ((False, True, False, True), (0.0, 35.0, 0.0, 8.0))
+    # the driver brakes with 20 bar: the braked wheels get at least that, the others are his
+    assert brake_request(own, 20.0) == ((False, True, False, True), (0.0, 35.0, 0.0, 20.0))
+    # a reading under the threshold is sensor noise, not the driver
+    below = DRIVER_BRAKING_BAR - 0.25
+    assert brake_request(own, below) == ((False, True, False, True), own)
+    assert brake_request((0.0,) * 4, 80.0) == ((False,) * 4, (0.0,) * 4)

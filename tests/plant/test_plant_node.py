@@ -1,4 +1,6 @@
-"""The plant node on a python-can virtual bus, stepped by the lockstep runner."""
+"""The plant node on a python-can virtual bus, stepped by the lockstep runner; the valve-level
+HCU through it (the driver's master-cylinder pressure on the bus, a controlled wheel below and
+above it, the fail-safe) and the new brake-request and HCU signals through cantools."""
 
 from __future__ import annotations
 
@@ -7,14 +9,18 @@ import math
 from collections.abc import Iterator
 
 import can
+import cantools
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from espsim.dbc import Codec, MessageStatus
+from espsim.dbc import DBC_PATH, Codec, MessageStatus
 from espsim.dbc.raw import frame, with_crc_corrupted
+from espsim.ecu.calibration import load_calibration
+from espsim.ecu.node import EcuNode
 from espsim.hil.loop.lockstep import LockstepRunner, virtual_buses
 from espsim.plant.driver import Constant, DriverInput
+from espsim.plant.hydraulics import BUILD, DUMP, PUMP
 from espsim.plant.node import PlantNode
 from espsim.plant.simulation import PlantSimulation
 from espsim.plant.vehicle import load_vehicle
@@ -147,3 +153,123 @@ def test_garbage_frames_never_crash_the_node(codec: Codec, frames: list[tuple[in
             node.poll(0.001 * i)
         assert node.sim.pressures == (0.0, 0.0, 0.0, 0.0)
         assert node.sim.t == pytest.approx(0.001 * max(len(frames) - 1, 0))
+
+
+DRIVER_BAR = 60.0
+WHEELS = ("FL", "FR", "RL", "RR")
+
+
+def _controlling(controlled: dict[str, float]) -> dict[str, float]:
+    """The ESP controls the named wheels with those targets (bar); the others are the driver's."""
+    values: dict[str, float] = {}
+    for w in WHEELS:
+        values[f"BrkReq_Control{w}"] = int(w in controlled)
+        values[f"BrkReq_Pressure{w}"] = controlled.get(w, 0.0)
+    return values
+
+
+@pytest.fixture
+def braking(codec: Codec) -> Iterator[tuple[PlantNode, Listener, LockstepRunner]]:
+    """The driver holds 60 bar in the master cylinder from 0.1 s on, straight ahead."""
+    with virtual_buses(2) as (plant_bus, test_bus):
+        vehicle = load_vehicle("sedan")
+        driver = DriverInput(
+            "braking", 25.0, 5.0, brake_bar=lambda t: DRIVER_BAR if t >= 0.1 else 0.0
+        )
+        node = PlantNode(plant_bus, codec, PlantSimulation(vehicle, driver), seed=5)
+        listener = Listener(test_bus, codec)
+        yield node, listener, LockstepRunner([node, listener])
+
+
+def test_the_hcu_frame_reports_the_drivers_master_cylinder_pressure(
+    braking: tuple[PlantNode, Listener, LockstepRunner],
+) -> None:
+    node, listener, runner = braking
+    runner.run(0.6)
+    noise = node.sim.vehicle.sensors.brake_pressure.noise_std
+    heard = listener.heard["HCU_BrakePressure"]
+    before = [v["HCU_MasterCylinderPressure"] for t, v in heard if t < 0.1]
+    after = [v for t, v in heard if t > 0.4]
+    assert before and max(before) <= 4 * noise  # only sensor noise before the pedal
+    assert len(after) >= 15
+    for v in after:
+        assert v["HCU_MasterCylinderPressure"] == pytest.approx(DRIVER_BAR, abs=4 * noise)
+        for w in WHEELS:  # nothing controlled: every wheel at the driver's pressure
+            assert v[f"HCU_Pressure{w}"] == pytest.approx(DRIVER_BAR, abs=4 * noise)
+
+
+def test_a_controlled_wheel_goes_below_and_above_the_driver_and_failsafe_returns_it(
+    braking: tuple[PlantNode, Listener, LockstepRunner],
+) -> None:
+    """FL dumped to 10 bar and FR pumped to 100 bar while the driver holds 60 bar; RL and RR
+    stay with the driver. 50 ms after the last valid request every wheel is back with the
+    driver (nothing the ESP built stays) and the HCU frame says FailSafe."""
+    node, listener, runner = braking
+    runner.run(0.5)
+    sim = node.sim
+    assert sim.pressures == (DRIVER_BAR,) * 4
+    listener.request = _controlling({"FL": 10.0, "FR": 100.0})
+    listener.request_until = 1.0
+    runner.run(0.02)
+    assert sim.valve_phases()[:2] == (DUMP, PUMP)
+    assert sim.valve_phases()[2:] == (BUILD, BUILD)
+    runner.run(0.48)
+    assert sim.pressures == (10.0, 100.0, DRIVER_BAR, DRIVER_BAR)
+    wss = listener.heard["WSS_WheelSpeeds"][-1][1]
+    assert wss["WSS_SpeedFR"] < wss["WSS_SpeedFL"]  # more brake slip on the pumped wheel
+    runner.run(0.3)
+    received = sim.watchdog.last_valid_s
+    assert received is not None and received < 1.0
+    assert sim.watchdog.events == [pytest.approx(received + 0.051, abs=1e-9)]
+    assert sim.pressures == (DRIVER_BAR,) * 4
+    late = [v for t, v in listener.heard["HCU_BrakePressure"] if t > received + 0.06]
+    assert late and all(v["HCU_FailSafe"] == 1 for v in late)
+    assert node.summary()["hcu_releases"] == sim.watchdog.events
+
+
+def test_the_new_signals_round_trip_through_cantools(codec: Codec) -> None:
+    """The codec's frames decode with cantools to the values sent, and cantools' frames (CRC and
+    counter by the codec's E2E) decode through the codec."""
+    db = cantools.database.load_file(str(DBC_PATH), strict=True)
+    tx, rx = codec.transmitter(), codec.receiver()
+    request = _controlling({"FL": 12.3, "RR": 204.7})
+    hcu = {
+        "HCU_Valid": 1,
+        "HCU_FailSafe": 0,
+        "HCU_MasterCylinderPressure": 87.25,
+        **{f"HCU_Pressure{w}": p for w, p in zip(WHEELS, (1.5, 250.0, 0.0, 87.0), strict=True)},
+    }
+    for k, (name, values) in enumerate((("ESP_BrakeRequest", request), ("HCU_BrakePressure", hcu))):
+        msg = tx.encode(name, values, timestamp=0.01 * k)
+        decoded = db.decode_message(msg.arbitration_id, msg.data, decode_choices=False)
+        for signal, value in values.items():
+            assert decoded[signal] == pytest.approx(value, abs=1e-9), signal
+        # cantools encodes the same payload bits; the codec accepts it as the next frame
+        again = db.encode_message(name, {**decoded}, strict=True)
+        assert bytes(again) == bytes(msg.data)
+        assert rx.receive(
+            can.Message(arbitration_id=msg.arbitration_id, data=again, is_extended_id=False), 0.0
+        ) in (MessageStatus.OK, MessageStatus.LOST_FRAMES)
+        assert rx[name].values == pytest.approx({**decoded})
+
+
+def test_the_ecu_takes_the_master_cylinder_pressure_and_controls_only_what_it_brakes(
+    codec: Codec,
+) -> None:
+    """An HCU frame on the bus reaches the ECU's inputs; an ESP that brakes nothing controls no
+    wheel (every wheel left to the driver)."""
+    with virtual_buses(2) as (ecu_bus, test_bus):
+        ecu = EcuNode(ecu_bus, codec, load_calibration("sedan"))
+        tx = codec.transmitter()
+        values = {
+            "HCU_Valid": 1,
+            "HCU_FailSafe": 0,
+            "HCU_MasterCylinderPressure": 42.5,
+            **{f"HCU_Pressure{w}": 42.5 for w in WHEELS},
+        }
+        test_bus.send(tx.encode("HCU_BrakePressure", values, timestamp=0.0))
+        ecu.poll(0.001)
+        assert ecu.inputs(0.001).master_cylinder_bar == 42.5
+        out = ecu.last_output
+        assert out is not None and out.controlled == (False,) * 4
+        assert out.targets_bar == (0.0,) * 4

@@ -5,10 +5,12 @@
 sedan's delayed IMU signals: its three runs' logs changed, the ESP-off and split-μ true states
 did not), then the wheel-speed sensors' minimum reading (0.1 km/h: the two sedan runs that
 come near standstill changed their logs only; states and metrics did not), then the valve-level
-HCU (ESP_BrakeRequest with a control flag per wheel instead of BrkReq_Active: the three ESC runs
-without driver braking changed their logs only, their states and metrics did not; split-μ
-braking, where the driver brakes, changed states and metrics). A change that
-moves a frame by one bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
+HCU (ESP_BrakeRequest with a control flag per wheel instead of BrkReq_Active; HCU_BrakePressure
+with the master-cylinder pressure, all five pressures in 0.25 bar steps: the four runs without
+driver braking changed their logs only, their states and metrics did not; split-μ braking, where
+the driver brakes, changed states and metrics: the ESP's targets are max(measured
+master-cylinder pressure, its own) instead of the HCU taking max(true driver pressure, request)).
+A change that moves a frame by one bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
 """
