@@ -32,6 +32,9 @@ Steering = Callable[[float, VehicleState], float]
 class DriverInput:
     """Initial speed, steering-wheel angle, driver brake pressure and road friction over time.
 
+    ``brake_bar`` is the master-cylinder pressure the driver applies with the pedal, bar: the
+    HCU passes it to every wheel the ESP does not control.
+
     ``steering_wheel_deg`` is an open-loop profile of time; ``follower``, when given, steers from
     the car's state instead (a path-following driver) and takes precedence.
     """

@@ -109,10 +109,11 @@ def plot_run(trace: Trace, truth: TruthTrace | None, title: str, path: Path) -> 
     ax[4].set_title("path (plant)")
     for w in ("FL", "FR", "RL", "RR"):
         line(5, "HCU_BrakePressure", f"HCU_Pressure{w}", w)
+    line(5, "HCU_BrakePressure", "HCU_MasterCylinderPressure", "master cyl.", color="k", ls=":")
     ax[5].set_title("wheel pressures, measured (bar)")
     for w in ("FL", "FR", "RL", "RR"):
         line(6, "ESP_BrakeRequest", f"BrkReq_Pressure{w}", w)
-    ax[6].set_title("wheel pressures, requested by the ESP (bar)")
+    ax[6].set_title("ESP targets, controlled wheels (bar)")
     t, state = trace.signal("ESP_Status", "ESP_State")
     if t.size:
         ax[7].step(t - t0, state, where="post")

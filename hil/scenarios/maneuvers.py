@@ -70,14 +70,14 @@ class DoubleLaneChangeParams:
 class SplitMuParams:
     mu_left: float = param(above_below(0.0, 2.0))
     mu_right: float = param(above_below(0.0, 2.0))
-    brake_bar: float = param(positive, "bar", "driver's brake pressure")
+    brake_bar: float = param(positive, "bar", "driver's master-cylinder pressure")
     brake_start_s: float = param(non_negative, "s")
     brake_ramp_s: float = param(positive, "s", "time to reach the pressure")
 
 
 @dataclass(frozen=True)
 class StraightBrakingParams:
-    brake_bar: float = param(positive, "bar", "driver's brake pressure on every wheel")
+    brake_bar: float = param(positive, "bar", "driver's master-cylinder pressure")
     brake_start_s: float = param(non_negative, "s")
     brake_ramp_s: float = param(positive, "s", "time to reach the pressure")
 
