@@ -64,6 +64,19 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
         ),
         ("lag_s = 0.02", "lag_s = 0", "hydraulics.lag_s", "0.0 must be > 0"),
         (
+            "dump_rate_bar_per_s = 600.0",
+            "dump_rate_bar_per_s = -600.0",
+            "hydraulics.dump_rate_bar_per_s",
+            "-600.0 must be > 0",
+        ),
+        (
+            "pump_build_rate_bar_per_s = 300.0  # return pump above the master cylinder: top of "
+            "100-300 bar/s\n",
+            "",
+            "hydraulics.pump_build_rate_bar_per_s",
+            "missing key",
+        ),
+        (
             "mass_kg = 1780.0",
             "mass_kg = 1780.0\nmass_lb = 3924",
             "vehicle.mass_lb",
