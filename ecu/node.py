@@ -184,10 +184,11 @@ class EcuNode:
                 None if v[name] == bad else v[name]
                 for name, bad in zip(_WHEEL_SPEEDS, self._invalid_wheel, strict=True)
             )
-        pressures = None
+        pressures = master = None
         if hcu.usable and hcu.values["HCU_Valid"] == 1:
             v = hcu.values
             pressures = (v[_PRESSURES[0]], v[_PRESSURES[1]], v[_PRESSURES[2]], v[_PRESSURES[3]])
+            master = v["HCU_MasterCylinderPressure"]
         return EspInputs(
             steering_wheel_deg=swa,
             steering_wheel_rate_deg_s=swa_rate,
@@ -200,16 +201,20 @@ class EcuNode:
             imu=_health(imu, now),
             wss=_health(wss, now),
             hcu=_health(hcu, now),
+            master_cylinder_bar=master,
         )
 
     # -- frames out ------------------------------------------------------------------------
     def _send_outputs(self, now: float, out: EspOutputs) -> None:
-        p = out.pressures_bar
+        c, p = out.controlled, out.targets_bar
         self._send(
             "ESP_BrakeRequest",
             now,
             {
-                "BrkReq_Active": int(out.request_active),
+                "BrkReq_ControlFL": int(c[0]),
+                "BrkReq_ControlFR": int(c[1]),
+                "BrkReq_ControlRL": int(c[2]),
+                "BrkReq_ControlRR": int(c[3]),
                 "BrkReq_PressureFL": p[0],
                 "BrkReq_PressureFR": p[1],
                 "BrkReq_PressureRL": p[2],

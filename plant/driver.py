@@ -33,6 +33,9 @@ class DriverInput:
     """Initial speed, steering-wheel angle, driver brake pressure and road friction over time,
     on a plane road of constant grade and bank.
 
+    ``brake_bar`` is the master-cylinder pressure the driver applies with the pedal, bar: the
+    HCU passes it to every wheel the ESP does not control.
+
     ``steering_wheel_deg`` is an open-loop profile of time; ``follower``, when given, steers from
     the car's state instead (a path-following driver) and takes precedence. ``throttle_pct``
     is the accelerator pedal (0…100 %); None (the default) leaves the drivetrain disengaged

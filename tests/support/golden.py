@@ -12,8 +12,14 @@ the split-μ run changed everything; the other three runs did not move. Then the
 (issue 13 §4): two new messages on the bus, EMS_EngineTorque (0x0A8) and ESP_EngineRequest
 (0x098), so every run's frame count, log and metrics (frames per message) moved; the true
 states did not (the drivetrain stays disengaged without a throttle input), and with the two
-new identifiers left out each log had its old digest to the bit (checked once). A change that
-moves a frame by one bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
+new identifiers left out each log had its old digest to the bit (checked once). Then the
+valve-level HCU (ESP_BrakeRequest with a control flag per wheel instead of BrkReq_Active;
+HCU_BrakePressure with the master-cylinder pressure, all five pressures in 0.25 bar steps):
+the four runs without driver braking changed their logs only, their states and metrics did
+not; split-μ braking, where the driver brakes, changed states and metrics (the ESP's targets
+are max(measured master-cylinder pressure, its own) instead of the HCU taking max(true driver
+pressure, request)). A change that moves a frame by one bit, or a state by one ulp, fails
+``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
 """
