@@ -169,6 +169,11 @@ def _value(hint: Any, raw: Any, file: str, key: str, check: Check | None) -> Any
             allowed = ", ".join(repr(c) for c in choices)
             raise ParameterError(file, key, f"{raw!r} is not one of {allowed}")
         value: Any = raw
+    elif origin is tuple:  # tuple[float, ...]: a TOML array of numbers, at least one
+        if not isinstance(raw, list) or not raw:
+            raise ParameterError(file, key, f"{raw!r} is not a list of numbers")
+        item = typing.get_args(hint)[0]
+        value = tuple(_value(item, x, file, f"{key}[{i}]", None) for i, x in enumerate(raw))
     elif hint is float:
         if isinstance(raw, bool) or not isinstance(raw, (int, float)):
             raise ParameterError(file, key, f"{raw!r} is not a number")

@@ -6,9 +6,13 @@ The vehicle file's ``[drivetrain]`` section (:class:`plant.vehicle.Drivetrain`) 
   ω_driven is the mean of the driven axle's two wheels (open differential), and for AWD the
   torque-weighted mean of both axles' means (a planetary centre differential with a fixed split
   turns at s·ω_front + (1 − s)·ω_rear). Below idle the launch clutch slips: n is held at idle and
-  the clutch passes only positive (driving) torque. One fixed gear: the car does not shift,
-  so a launch runs in that gear up to the rev limit. Engine inertia is not modelled (the
+  the clutch passes only positive (driving) torque. Engine inertia is not modelled (the
   wheels spin up against their own inertia only).
+- **Gearbox**: an automatic with ``gear_ratios`` (first gear first). After each step it shifts
+  up one gear when n > ``upshift_rpm`` and down one when n < ``downshift_rpm``, at most once per
+  ``SHIFT_INTERVAL_S`` (spinning wheels that slow after an upshift do not make it hunt); a shift
+  is instant (no torque interruption) and the engaged gear starts as the highest that keeps
+  the engine above ``downshift_rpm`` at the initial wheel speed (first gear from standstill).
 - **Full-load torque** T_full(n): from half of ``max_torque_nm`` at idle linearly up to it at
   ``max_torque_from_rpm``, then flat; at most P_max/n; faded linearly to 0 over the last 5 % below
   ``max_rpm`` (the rev limiter).
@@ -31,6 +35,8 @@ from espsim.plant.vehicle import Drivetrain as DrivetrainParams
 
 RAD_S_PER_RPM = math.pi / 30.0
 """rad/s in one rpm."""
+SHIFT_INTERVAL_S = 1.0
+"""s: the gearbox shifts at most once in this time."""
 LIMITER_BAND = 0.05
 """Share of ``max_rpm`` over which the full-load torque fades to 0 at the rev limiter."""
 
@@ -40,9 +46,17 @@ class Drivetrain:
 
     def __init__(self, params: DrivetrainParams) -> None:
         self.params = params
-        self.ratio = params.gear_ratio * params.final_drive_ratio
+        self.ratios = [g * params.final_drive_ratio for g in params.gear_ratios]
+        """Overall ratio (gear × final drive) of each gear."""
+        self.gear = 1
+        """The engaged gear, 1 = first."""
+        self.ratio = self.ratios[0]
         self.wheel_gain = self.ratio * params.efficiency
-        """Wheel torque (sum of all wheels) per N·m of engine torque."""
+        """Wheel torque (sum of all wheels) per N·m of engine torque, in the engaged gear."""
+        self._since_shift = SHIFT_INTERVAL_S
+        """s since the last shift."""
+        self.upshift = params.upshift_rpm * RAD_S_PER_RPM
+        self.downshift = params.downshift_rpm * RAD_S_PER_RPM
         if params.layout == "FWD":
             front = 1.0
         elif params.layout == "RWD":
@@ -66,11 +80,43 @@ class Drivetrain:
         """Accelerator pedal of the last step, %."""
 
     # -- the engine's characteristics ------------------------------------------------------
-    def engine_speed(self, omega: Wheels) -> float:
-        """Engine speed from the wheel spins (FL FR RL RR, rad/s), at least idle, rad/s."""
+    def driven_speed(self, omega: Wheels) -> float:
+        """The driveline's wheel-side speed from the wheel spins (FL FR RL RR), rad/s."""
         s = self.front_share
-        driven = 0.5 * (s * (omega[0] + omega[1]) + (1.0 - s) * (omega[2] + omega[3]))
-        return max(self.idle, driven * self.ratio)
+        return 0.5 * (s * (omega[0] + omega[1]) + (1.0 - s) * (omega[2] + omega[3]))
+
+    def engine_speed(self, omega: Wheels) -> float:
+        """Engine speed from the wheel spins (FL FR RL RR, rad/s) in the engaged gear, at
+        least idle, rad/s."""
+        return max(self.idle, self.driven_speed(omega) * self.ratio)
+
+    def engage(self, gear: int) -> None:
+        """Put the gearbox in ``gear`` (1 = first)."""
+        self.gear = min(max(gear, 1), len(self.ratios))
+        self.ratio = self.ratios[self.gear - 1]
+        self.wheel_gain = self.ratio * self.params.efficiency
+
+    def select_gear(self, omega: Wheels) -> None:
+        """The gear for the wheel speeds now: the highest one that keeps the engine above
+        ``downshift_rpm`` (first gear when none does)."""
+        driven = self.driven_speed(omega)
+        gear = 1
+        for i, ratio in enumerate(self.ratios):
+            if driven * ratio > self.downshift:
+                gear = i + 1
+        self.engage(gear)
+
+    def _shift(self, speed: float, dt: float) -> None:
+        """One gear up or down after a step of ``dt`` s at engine ``speed`` (rad/s)."""
+        self._since_shift += dt
+        if self._since_shift < SHIFT_INTERVAL_S:
+            return
+        if speed > self.upshift and self.gear < len(self.ratios):
+            self.engage(self.gear + 1)
+            self._since_shift = 0.0
+        elif speed < self.downshift and self.gear > 1:
+            self.engage(self.gear - 1)
+            self._since_shift = 0.0
 
     def full_load_nm(self, speed: float) -> float:
         """Full-load torque at engine speed ``speed`` (rad/s), N·m."""
@@ -113,7 +159,9 @@ class Drivetrain:
         torque = min(torque, self.full_load_nm(speed))
         self.torque_nm, self.driver_nm, self.speed = torque, driver, speed
         self.pedal_pct = pedal_pct
-        return self.wheel_torques(torque, speed)
+        drive = self.wheel_torques(torque, speed)
+        self._shift(speed, dt)
+        return drive
 
     def wheel_torques(self, engine_nm: float, speed: float) -> Wheels:
         """Drive torque per wheel (FL FR RL RR, N·m) for ``engine_nm`` at engine ``speed``:

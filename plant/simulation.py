@@ -51,6 +51,7 @@ class PlantSimulation:
         self.hcu = HydraulicUnit(vehicle.hydraulics, dt)
         self.watchdog = RequestWatchdog(vehicle.hydraulics.request_timeout_s)
         self.engine = Drivetrain(vehicle.drivetrain)
+        self.engine.select_gear(self.state.omega)
         self.torque_request = TorqueRequestWatchdog(vehicle.drivetrain.request_timeout_s)
         self.inputs = Inputs()
         self.on_step: StepHook | None = None

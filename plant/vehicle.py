@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -22,6 +23,16 @@ from espsim.dbc.paramfile import (
 )
 
 """m/s²."""
+
+
+def descending_positive(ratios: tuple[float, ...]) -> str | None:
+    """Gear ratios: every one > 0, each gear longer than the one before."""
+    if any(r <= 0.0 for r in ratios):
+        return "must all be > 0"
+    if any(b >= a for a, b in itertools.pairwise(ratios)):
+        return "must fall from first gear to top gear"
+    return None
+
 
 VEHICLE_DIR = Path(__file__).resolve().parent / "vehicles"
 
@@ -79,7 +90,13 @@ class Drivetrain:
     """Engine and driveline (see :mod:`plant.drivetrain` for how the keys are used)."""
 
     layout: Literal["FWD", "RWD", "AWD"] = param(doc="driven axles: front, rear or both")
-    gear_ratio: float = param(positive, "-", "the one gear the car drives in (it does not shift)")
+    gear_ratios: tuple[float, ...] = param(
+        descending_positive, "-", "gearbox ratios, first gear first (automatic: see shift keys)"
+    )
+    upshift_rpm: float = param(positive, "rpm", "shift up when the engine turns faster")
+    downshift_rpm: float = param(
+        positive, "rpm", "shift down when slower (below upshift × the next gear's step)"
+    )
     final_drive_ratio: float = param(positive, "-", "differential ratio")
     efficiency: float = param(above_below(0.0, 1.0), "-", "gearbox and differential, 0..1")
     idle_rpm: float = param(positive, "rpm", "idle speed; below it the launch clutch slips")
@@ -217,6 +234,22 @@ def _check_drivetrain(d: Drivetrain, file: str) -> None:
             file,
             "drivetrain.awd_front_share",
             f"{d.awd_front_share!r}: only for layout AWD, not {d.layout}",
+        )
+    if not d.idle_rpm < d.upshift_rpm <= d.max_rpm:
+        raise ParameterError(
+            file,
+            "drivetrain.upshift_rpm",
+            f"{d.upshift_rpm!r} must be above idle_rpm ({d.idle_rpm!r}) and at most max_rpm "
+            f"({d.max_rpm!r})",
+        )
+    g = d.gear_ratios
+    after_upshift = d.upshift_rpm * min((b / a for a, b in itertools.pairwise(g)), default=1.0)
+    if not d.idle_rpm < d.downshift_rpm < after_upshift:
+        raise ParameterError(
+            file,
+            "drivetrain.downshift_rpm",
+            f"{d.downshift_rpm!r} must be above idle_rpm ({d.idle_rpm!r}) and below "
+            f"{after_upshift:.0f} rpm (upshift_rpm × the closest gear step), or the gearbox hunts",
         )
     if not d.idle_rpm < d.max_torque_from_rpm < d.max_rpm:
         raise ParameterError(

@@ -4,6 +4,7 @@ strictly checked ``[drivetrain]`` section."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from pathlib import Path
 
 import pytest
@@ -35,7 +36,7 @@ def test_the_torque_reaches_the_driven_wheels(
     for _ in range(1000):  # 1 s of full throttle: the lag has settled
         drive = engine.step(100.0, 0.0, spin, DT)
     p = engine.params
-    total = engine.torque_nm * p.gear_ratio * p.final_drive_ratio * p.efficiency
+    total = engine.torque_nm * p.gear_ratios[0] * p.final_drive_ratio * p.efficiency
     assert engine.torque_nm > 100.0
     assert sum(drive) == pytest.approx(total)
     assert drive[0] == drive[1] == pytest.approx(0.5 * front * total)  # open differential
@@ -44,7 +45,7 @@ def test_the_torque_reaches_the_driven_wheels(
 
 def test_engine_speed_follows_the_driven_wheels_and_never_drops_below_idle() -> None:
     fwd, rwd = _engine("FWD"), _engine("RWD")
-    ratio = fwd.params.gear_ratio * fwd.params.final_drive_ratio
+    ratio = fwd.params.gear_ratios[0] * fwd.params.final_drive_ratio  # in first gear
     assert fwd.engine_speed((30.0, 40.0, 0.0, 0.0)) == pytest.approx(35.0 * ratio)
     assert rwd.engine_speed((30.0, 40.0, 0.0, 0.0)) == pytest.approx(fwd.idle)
     awd = _engine("AWD", 0.4)
@@ -105,9 +106,11 @@ def test_engine_drag_on_lift_off_decelerates() -> None:
     # so the drag, falls during the 2 s, and the spinning wheels take some of it)
     vehicle = load_vehicle("sedan")
     p, body = vehicle.drivetrain, vehicle.body
-    rpm = 8.0 / body.wheel_radius_m * p.gear_ratio * p.final_drive_ratio / RAD_S_PER_RPM
+    assert engaged.engine.gear == 2  # at 8 m/s the gearbox started in second
+    gear = p.gear_ratios[1]
+    rpm = 8.0 / body.wheel_radius_m * gear * p.final_drive_ratio / RAD_S_PER_RPM
     drag_nm = p.drag_torque_at_max_rpm_nm * (rpm - p.idle_rpm) / (p.max_rpm - p.idle_rpm)
-    wheel_n = drag_nm * p.gear_ratio * p.final_drive_ratio * p.efficiency / body.wheel_radius_m
+    wheel_n = drag_nm * gear * p.final_drive_ratio * p.efficiency / body.wheel_radius_m
     expected = wheel_n / body.mass_kg
     extra = (free.state.vx - engaged.state.vx) / 2.0
     assert extra == pytest.approx(expected, rel=0.3)
@@ -119,6 +122,39 @@ def test_full_throttle_accelerates_from_standstill() -> None:
     sim.advance_to(2.0)
     assert sim.state.vx > 3.0
     assert sim.inputs.drive_nm[2] > 0.0 and sim.inputs.drive_nm[0] == 0.0  # RWD
+
+
+def test_the_gearbox_shifts_up_under_full_throttle_and_down_when_slowing() -> None:
+    vehicle = load_vehicle("sedan").with_mu(0.9)
+    p = vehicle.drivetrain
+    sim = PlantSimulation(vehicle, DriverInput("pull", 0.0, 12.0, throttle_pct=lambda t: 100.0))
+    gears, rpms = [], []
+    sim.on_step = lambda t, s, u: (gears.append(sim.engine.gear), rpms.append(sim.engine.speed))
+    sim.advance_to(12.0)
+    assert gears[0] == 1 and max(gears) >= 3  # started in first, went up through the box
+    assert all(b - a in (0, 1) for a, b in itertools.pairwise(gears))  # one gear at a time, up
+    assert max(rpms) / RAD_S_PER_RPM < p.upshift_rpm + 100.0  # it shifts before the limiter
+    assert sim.state.vx > 80.0 / 3.6  # one fixed gear would stop at 58 km/h
+    braked = PlantSimulation(
+        vehicle,
+        DriverInput("slow", 30.0, 6.0, brake_bar=lambda t: 30.0, throttle_pct=lambda t: 0.0),
+    )
+    start = braked.engine.gear
+    braked.advance_to(6.0)
+    assert start >= 4 and braked.engine.gear < start  # it shifted down as the car slowed
+
+
+def test_the_engaged_gear_at_the_start_suits_the_speed() -> None:
+    vehicle = load_vehicle("sedan")
+    p = vehicle.drivetrain
+    for speed in (0.0, 5.0, 15.0, 30.0, 45.0):
+        engine = Drivetrain(p)
+        w = speed / vehicle.body.wheel_radius_m
+        engine.select_gear((w, w, w, w))
+        rpm = engine.engine_speed((w, w, w, w)) / RAD_S_PER_RPM
+        assert speed == 0.0 or rpm > p.downshift_rpm or engine.gear == 1
+        if engine.gear < len(p.gear_ratios):  # the next gear up would lug the engine
+            assert w * engine.ratios[engine.gear] / RAD_S_PER_RPM <= p.downshift_rpm
 
 
 def _variant(tmp_path: Path, old: str, new: str, vehicle: str = "sedan") -> Path:
@@ -148,8 +184,29 @@ def _variant(tmp_path: Path, old: str, new: str, vehicle: str = "sedan") -> Path
             "sedan",
         ),
         (
-            "gear_ratio = 3.46",
-            "gear_ratio = 3.46\ngears = 6",
+            "gear_ratios = [3.46, 1.95, 1.28, 0.97, 0.78, 0.65]",
+            "gear_ratios = [3.46, 1.95, 2.28, 0.97, 0.78, 0.65]",
+            "drivetrain.gear_ratios",
+            "must fall from first gear to top gear",
+            "sedan",
+        ),
+        (
+            "gear_ratios = [3.46, 1.95, 1.28, 0.97, 0.78, 0.65]",
+            'gear_ratios = [3.46, "x"]',
+            "drivetrain.gear_ratios[1]",
+            "'x' is not a number",
+            "sedan",
+        ),
+        (
+            "downshift_rpm = 1500.0",
+            "downshift_rpm = 3500.0",
+            "drivetrain.downshift_rpm",
+            "or the gearbox hunts",
+            "sedan",
+        ),
+        (
+            "upshift_rpm = 6000.0",
+            "upshift_rpm = 6000.0\ngears = 6",
             "drivetrain.gears",
             "unknown key (value 6)",
             "sedan",
