@@ -51,6 +51,9 @@ class DriverInput:
     mu: Callable[[float], Wheels | None] = field(default=road_default)
     follower: Steering | None = None
     throttle_pct: Profile | None = None
+    pedal_follower: Steering | None = None
+    """A closed-loop accelerator (pedal % from the time and the car's state, e.g.
+    :class:`SpeedHold`); takes precedence over ``throttle_pct`` and engages the drivetrain."""
     grade: float = 0.0
     """Road slope along the start heading (world X), rise over run; + uphill."""
     bank: float = 0.0
@@ -211,6 +214,29 @@ class CircleFollower:
         delta = math.atan2(2.0 * self.wheelbase_m * math.sin(alpha), math.hypot(tx - s.x, ty - s.y))
         angle = math.degrees(delta) * self.steering_ratio
         return max(-self.max_deg, min(self.max_deg, angle))
+
+
+@dataclass
+class SpeedHold:
+    """A driver who holds ``speed_mps`` with the accelerator (PI on the ground speed, pedal
+    0…100 %) until ``until_s``, then lifts off (pedal 0: engine drag)."""
+
+    speed_mps: float
+    until_s: float
+    gain_pct_per_mps: float = 30.0
+    integral_pct_per_m: float = 20.0
+    _integral: float = 0.0
+    _last_t: float = 0.0
+
+    def __call__(self, t: float, s: VehicleState) -> float:
+        if t >= self.until_s:
+            return 0.0
+        error = self.speed_mps - math.hypot(s.vx, s.vy)
+        pedal = self.gain_pct_per_mps * error + self._integral
+        if 0.0 < pedal < 100.0 or (pedal <= 0.0) != (error <= 0.0):  # no wind-up at the stops
+            self._integral += self.integral_pct_per_m * error * max(0.0, t - self._last_t)
+        self._last_t = t
+        return min(100.0, max(0.0, pedal))
 
 
 @dataclass

@@ -79,7 +79,8 @@ class PlantSimulation:
     @property
     def engaged(self) -> bool:
         """True when the driver uses the accelerator, so the drivetrain is in gear."""
-        return self.driver.throttle_pct is not None
+        driver = self.driver
+        return driver.throttle_pct is not None or driver.pedal_follower is not None
 
     def steering_wheel_deg(self) -> float:
         """The driver's steering-wheel angle applied in the last step, deg."""
@@ -108,11 +109,15 @@ class PlantSimulation:
         self.pressures = self.hcu.step(driver.brake_bar(t), controlled, targets)
         self._swa_before, self._swa = self._swa, self._driver_angle(t)
         delta = math.radians(self._swa) / self._ratio
-        throttle = driver.throttle_pct
+        pedal: float | None = None  # None: disengaged (no pedal in the scenario), no drag
+        if driver.pedal_follower is not None:
+            pedal = driver.pedal_follower(t, self.state)
+        elif driver.throttle_pct is not None:
+            pedal = driver.throttle_pct(t)
         drive = ZERO4
-        if throttle is not None:  # engaged (a scenario with a pedal); else no drive, no drag
+        if pedal is not None:
             reduction = self.torque_request.reduction(t)
-            drive = self.engine.step(throttle(t), reduction, self.state.omega, dt)
+            drive = self.engine.step(pedal, reduction, self.state.omega, dt)
         self.inputs = inputs = Inputs(
             delta, 0.0, self.pressures, driver.mu(t), drive, driver.grade, driver.bank
         )

@@ -10,7 +10,7 @@ from espsim.dbc.paramfile import between, non_negative, param, positive
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios import evaluation
 from espsim.hil.scenarios.kind import Maneuver, entry_speed_mps, ramp, road_mu
-from espsim.plant.driver import CircleFollower, DriverInput, HeldAfter
+from espsim.plant.driver import CircleFollower, DriverInput, HeldAfter, SpeedHold
 from espsim.plant.vehicle import Vehicle
 
 if TYPE_CHECKING:
@@ -26,6 +26,11 @@ class BrakingInTurnParams:
     direction: Literal["left", "right"] = param(doc="which way the circle turns", default="left")
     preview_s: float = param(positive, "s", "the driver's preview on the circle", default=1.0)
     after_s: float = param(non_negative, "s", "when after the brake the car is judged", 1.0)
+    hold_speed: bool = param(
+        doc="the driver holds the entry speed with the accelerator until the brake (then lifts "
+        "off); false: the car coasts on the circle",
+        default=True,
+    )
 
 
 def _driver(s: Scenario, v: Vehicle) -> DriverInput:
@@ -39,6 +44,7 @@ def _driver(s: Scenario, v: Vehicle) -> DriverInput:
         brake_bar=ramp(p.brake_bar, p.brake_start_s, p.brake_ramp_s),
         mu=road_mu(s),
         follower=HeldAfter(follower, p.brake_start_s),
+        pedal_follower=SpeedHold(entry_speed_mps(s), p.brake_start_s) if p.hold_speed else None,
     )
 
 

@@ -129,3 +129,10 @@ def test_braking_in_a_turn_holds_the_steering_wheel_and_judges_one_second_later(
     assert m["mean_deceleration_mps2"] == pytest.approx((speed[i0] - speed[i1]) / p.after_s, 0.02)
     assert m["speed_at_brake_kph"] == pytest.approx(speed[i0] * KPH_PER_MPS, rel=0.01)
     assert m["yaw_rate_before_deg_s"] > 0.0  # a left circle
+    # the accelerator held the entry speed on the circle, then the driver lifted off
+    entry = setup.scenario.initial_speed_kph
+    assert m["speed_at_brake_kph"] == pytest.approx(entry, rel=0.03)
+    assert m["radius_before_m"] == pytest.approx(p.radius_m, rel=0.06)
+    assert m["lat_accel_before_mps2"] == pytest.approx(  # v²/R with the IMU's reading
+        (entry / KPH_PER_MPS) ** 2 / p.radius_m, rel=0.08
+    )
