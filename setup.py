@@ -60,6 +60,7 @@ COMPILED = [
     "plant/models/state.py",
     "plant/models/tires.py",
     "plant/tires/magic_formula.py",
+    "plant/tires/wheel.py",
     "plant/tires/tir.py",  # compiled with it: TirError subclasses the compiled ParameterError
     # the lockstep loop, its bus and its recorder; the modelled bus's frame lengths
     "hil/bus/canbits.py",

@@ -20,6 +20,7 @@ from espsim.dbc.paramfile import (
     read_toml,
     resolve,
 )
+from espsim.plant.tires import MagicFormula, TirError
 
 """m/s²."""
 
@@ -48,8 +49,9 @@ class Body:
 class Tires:
     front_axle_cornering_stiffness_n_per_rad: float = param(positive, "N/rad", "Cf, both tires")
     rear_axle_cornering_stiffness_n_per_rad: float = param(positive, "N/rad", "Cr, both tires")
-    lateral_model: Literal["bilinear", "pacejka"] = param(
-        doc="lateral force curve of the four-wheel model"
+    lateral_model: Literal["bilinear", "pacejka", "magic-formula"] = param(
+        doc="tire forces of the four-wheel model: bilinear or pacejka lateral curve on a "
+        "friction circle, or magic-formula (MF 5.2 combined slip from tir_file)"
     )
     saturation_slip_angle_deg: float = param(
         above_below(0.0, 45.0), "deg", "αs of the bilinear curve: linear up to it, flat beyond"
@@ -58,6 +60,26 @@ class Tires:
     pacejka_curvature: float = param(between(-5.0, 1.0), "-", "Magic Formula E (lateral)")
     longitudinal_stiffness_per_load: float = param(
         positive, "1/slip", "longitudinal slip stiffness divided by wheel load"
+    )
+    tir_file: str = param(
+        doc="MF 5.2 / PAC2002 tire property file (.tir) for lateral_model = 'magic-formula', "
+        "relative to the vehicle file (a bare name not found there: the packaged tire of that "
+        "name); required by that model, unused by the others",
+        default="",
+    )
+    relaxation_length_longitudinal_m: float = param(
+        between(0.0, 5.0),
+        "m",
+        "σκ: the slip ratio the magic-formula tire sees lags the wheel's by this distance "
+        "rolled (0 = no lag)",
+        default=0.0,
+    )
+    relaxation_length_lateral_m: float = param(
+        between(0.0, 5.0),
+        "m",
+        "σα: the slip angle the magic-formula tire sees lags the wheel's by this distance "
+        "rolled (0 = no lag)",
+        default=0.0,
     )
 
 
@@ -124,6 +146,8 @@ class Vehicle:
     road: Road
     hydraulics: Hydraulics
     sensors: Sensors
+    tire_model: MagicFormula | None = None
+    """The tire read from ``tires.tir_file`` (set by :func:`load_vehicle`; not a file key)."""
 
     # -- derived quantities ----------------------------------------------------------------
     @property
@@ -162,4 +186,26 @@ def load_vehicle(name_or_path: str | Path) -> Vehicle:
     """Load a packaged vehicle by name or a TOML file by path, checking every key."""
     path = vehicle_path(name_or_path)
     data = read_toml(path)
-    return build(Vehicle, data, str(path), given={"name": path.stem})
+    vehicle = build(Vehicle, data, str(path), given={"name": path.stem, "tire_model": None})
+    return dataclasses.replace(vehicle, tire_model=_tire_model(vehicle.tires, path))
+
+
+def _tire_model(tires: Tires, path: Path) -> MagicFormula | None:
+    """The ``.tir`` of a magic-formula vehicle, checked strictly: a missing or bad file names
+    the vehicle file, the key and its value. The path is relative to the vehicle file; a bare
+    file name that is not there is looked up among the packaged tires (``plant/vehicles/``)."""
+    key = "tires.tir_file"
+    if tires.lateral_model != "magic-formula":
+        return None
+    if not tires.tir_file:
+        raise ParameterError(str(path), key, "missing key (required by 'magic-formula')")
+    tir = path.parent / tires.tir_file
+    if not tir.is_file() and Path(tires.tir_file).name == tires.tir_file:
+        tir = VEHICLE_DIR / tires.tir_file  # a copied packaged vehicle keeps its packaged tire
+    if not tir.is_file():
+        where = path.parent / tires.tir_file
+        raise ParameterError(str(path), key, f"{tires.tir_file!r}: no such file {where}")
+    try:
+        return MagicFormula.from_tir(tir)
+    except TirError as exc:
+        raise ParameterError(str(path), key, f"{tires.tir_file!r}: {exc}") from None

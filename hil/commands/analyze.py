@@ -38,6 +38,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KPH",
         help="speed to analyse, km/h; repeat for several (default: 65 and 135)",
     )
+    parser.add_argument(
+        "--tires",
+        action="store_true",
+        help="the tire instead: Fx(κ) and Fy(α) at each axle's static load (magic-formula "
+        "vehicles); --plot writes the curves at three loads and the friction ellipse",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write the comparison PNG here")
     parser.add_argument(
@@ -86,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
     from espsim.plant.vehicle import load_vehicle
 
     vehicle = load_vehicle(args.vehicle)
+    if args.tires:
+        return _run_tires(vehicle, args)
     result = analysis(vehicle, speeds)
     if args.plot is not None:
         from espsim.hil.report.plots import plot_step_comparison
@@ -113,5 +121,36 @@ def run(args: argparse.Namespace) -> int:
         print(f"{entry['speed_kph']:>10g}  {text:<40}  {'yes' if entry['stable'] else 'no'}")
     if "plot" in result:
         print()
+        print(f"plot written to {result['plot']}")
+    return 0
+
+
+def _run_tires(vehicle: Vehicle, args: argparse.Namespace) -> int:
+    """``espsim analyze --tires``: the curves as JSON, or the figures as text."""
+    from espsim.plant.tire_analysis import tire_analysis
+
+    try:
+        result = tire_analysis(vehicle)
+    except ValueError as exc:
+        raise SystemExit(f"espsim analyze: error: {exc}") from None
+    if args.plot is not None:
+        from espsim.hil.report.tire_plots import plot_tires
+
+        result["plot"] = str(plot_tires(vehicle, args.plot))
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"vehicle {vehicle.name}: tire {result['tir_file']} on mu {result['road_mu']:g}")
+    for axle in ("front", "rear"):
+        f = result["tire_figures"][axle]
+        print(
+            f"{axle:>5}: Fz {result['tires'][axle]['load_n']:.0f} N, "
+            f"C_alpha/Fz {f['cornering_stiffness_per_load_per_rad']:.2f} /rad, "
+            f"C_kappa/Fz {f['slip_stiffness_per_load']:.2f}; lateral peak mu "
+            f"{f['peak_lateral_mu']:.3f} at {f['peak_slip_angle_deg']:.2f} deg, "
+            f"longitudinal peak mu {f['peak_longitudinal_mu']:.3f} at slip "
+            f"{f['peak_slip_ratio']:.3f}, locked/peak {f['locked_to_peak_ratio']:.2f}"
+        )
+    if "plot" in result:
         print(f"plot written to {result['plot']}")
     return 0

@@ -18,12 +18,13 @@ drives forwards only: when the car comes to rest it stays there.
 from __future__ import annotations
 
 import math
-from math import atan2, cos, hypot, sin
+from math import atan, atan2, cos, exp, hypot, sin
 from typing import NamedTuple
 
 from espsim.dbc.units import GRAVITY
 from espsim.plant.models.state import Inputs, VehicleState, Wheels
 from espsim.plant.models.tires import bilinear_lateral, pacejka_lateral
+from espsim.plant.tires.wheel import WheelTire
 from espsim.plant.vehicle import Vehicle
 
 V_EPS = 0.5
@@ -104,6 +105,18 @@ class FourWheel:
         self.drag = 0.5 * res.air_density_kg_m3 * res.drag_area_m2
         mu = vehicle.road.mu
         self.default_mu: Wheels = (mu, mu, mu, mu)
+        # magic-formula: one tire object per wheel (right-hand tires mirrored) and the slip lag
+        self.magic = tires.lateral_model == "magic-formula"
+        self.wheel_tires: list[WheelTire] = []
+        if self.magic:
+            if vehicle.tire_model is None:
+                raise ValueError(f"{vehicle.name}: magic-formula needs the tire of tires.tir_file")
+            left, right = WheelTire(vehicle.tire_model), WheelTire(vehicle.tire_model, True)
+            self.wheel_tires = [left, right, left, right]
+        self.sigma_kappa = tires.relaxation_length_longitudinal_m
+        self.sigma_alpha = tires.relaxation_length_lateral_m
+        self.relaxed_slip: tuple[float, ...] = ()
+        """The lagged slips of the last pass (κ' ×4, tan α' ×4), for the next state."""
 
     def initial_state(self, speed_mps: float) -> VehicleState:
         w = speed_mps / self.radius
@@ -154,6 +167,11 @@ class FourWheel:
         slip_per_load, cornering = self.slip_per_load, self.cornering_per_load
         torque_per_bar, brake_bar, omega = self.torque_per_bar, u.brake_bar, s.omega
         drive = u.drive_nm
+        magic, wheel_tires = self.magic, self.wheel_tires
+        sigma_k, sigma_a = self.sigma_kappa, self.sigma_alpha
+        lagged = s.tire_slip
+        lag = magic and len(lagged) == 8 and (sigma_k > 0.0 or sigma_a > 0.0)
+        relaxed = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         fx_body = fy_body = mz = 0.0
         omega_new = [0.0, 0.0, 0.0, 0.0]
         braking = False
@@ -172,21 +190,36 @@ class FourWheel:
             alpha = atan2(-vyw, vden)
             kappa = (omega[i] * radius - vxw) / vden
             fz = fzs[i]
-            limit = mus[i] * fz
-            c_alpha = cornering[i] * fz
-            if pacejka:
-                fy0 = pacejka_lateral(alpha, c_alpha, limit, shape, curvature)
+            if magic:
+                # slip lag over the distance rolled (exact for constant slip: no overshoot)
+                tan_alpha = vyw / vden
+                if lag:
+                    lag_k = exp(-vden * dt / sigma_k) if sigma_k > 0.0 else 0.0
+                    lag_a = exp(-vden * dt / sigma_a) if sigma_a > 0.0 else 0.0
+                    kappa = kappa + (lagged[i] - kappa) * lag_k
+                    tan_alpha = tan_alpha + (lagged[i + 4] - tan_alpha) * lag_a
+                    alpha = -atan(tan_alpha)
+                else:
+                    lag_k = 0.0
+                relaxed[i], relaxed[i + 4] = kappa, tan_alpha
+                fx, fy, dfx = wheel_tires[i].evaluate(kappa, tan_alpha, fz, mus[i])
+                dfx *= 1.0 - lag_k  # ∂κ'/∂κ of this step
             else:
-                fy0 = bilinear_lateral(alpha, c_alpha, sat)
-            c_kappa = slip_per_load * fz
-            fx0 = c_kappa * kappa
-            mag = hypot(fx0, fy0)
-            if mag > limit:
-                scale = limit / mag
-                fx, fy = fx0 * scale, fy0 * scale
-                dfx = c_kappa * scale * (fy0 / mag) ** 2
-            else:
-                fx, fy, dfx = fx0, fy0, c_kappa
+                limit = mus[i] * fz
+                c_alpha = cornering[i] * fz
+                if pacejka:
+                    fy0 = pacejka_lateral(alpha, c_alpha, limit, shape, curvature)
+                else:
+                    fy0 = bilinear_lateral(alpha, c_alpha, sat)
+                c_kappa = slip_per_load * fz
+                fx0 = c_kappa * kappa
+                mag = hypot(fx0, fy0)
+                if mag > limit:
+                    scale = limit / mag
+                    fx, fy = fx0 * scale, fy0 * scale
+                    dfx = c_kappa * scale * (fy0 / mag) ** 2
+                else:
+                    fx, fy, dfx = fx0, fy0, c_kappa
             if rows is not None:
                 rows.append((fz, fx, fy, alpha, kappa, mus[i]))
             # -- body forces and wheel spin --
@@ -206,6 +239,8 @@ class FourWheel:
             w = omega[i] + dt * rate / (1.0 + dt * stiff)
             if w > 0.0:  # a brake holds the wheel, never reverses it
                 omega_new[i] = w
+        if magic:
+            self.relaxed_slip = tuple(relaxed)
         return fx_body, fy_body, mz, omega_new, braking
 
     # -- integration -----------------------------------------------------------------------
@@ -229,4 +264,5 @@ class FourWheel:
         x_n = s.x + dt * (vx_n * c - vy_n * sn)
         y_n = s.y + dt * (vx_n * sn + vy_n * c)
         o = omega_new
-        return VehicleState(vx_n, vy_n, r_n, x_n, y_n, psi_n, (o[0], o[1], o[2], o[3]), ax, ay)
+        wheels = (o[0], o[1], o[2], o[3])
+        return VehicleState(vx_n, vy_n, r_n, x_n, y_n, psi_n, wheels, ax, ay, self.relaxed_slip)

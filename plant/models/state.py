@@ -32,6 +32,10 @@ class VehicleState(NamedTuple):
     """Body-frame longitudinal acceleration of the last step, m/s² (v̇x − vy·r)."""
     ay: float = 0.0
     """Body-frame lateral acceleration of the last step, m/s² (v̇y + vx·r)."""
+    tire_slip: tuple[float, ...] = ()
+    """The lagged slips the magic-formula tires see (relaxation): κ' FL FR RL RR, then
+    tan α' (ISO: vy/|vx| of the wheel) FL FR RL RR; empty = none yet (start from the wheels'
+    slips). The other models leave it empty."""
 
     @property
     def side_slip(self) -> float:

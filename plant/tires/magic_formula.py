@@ -27,6 +27,8 @@ EPS = 1e-9
 """Keeps B finite where C·D is zero (no load)."""
 SUPPORTED_FITTYP = (6, 21, 52)
 """FITTYP values of the MF 5.2 / PAC2002 equation set."""
+RADIANS = ("radians", "radian")
+"""[UNITS] ANGLE: both spellings are in use (MF-Tool writes 'radians', Adams 'radian')."""
 
 
 @dataclass(frozen=True)
@@ -181,10 +183,10 @@ def _check_model(sections: Sections, file: str) -> None:
             file, "[MODEL] FITTYP", f"{fittyp!r}: only MF 5.2 / PAC2002 (FITTYP 6, 21, 52)"
         )
     units = sections.get("UNITS", {})
-    for key, wanted in (("LENGTH", "meter"), ("FORCE", "newton"), ("ANGLE", "radians")):
+    for key, wanted in (("LENGTH", ("meter",)), ("FORCE", ("newton",)), ("ANGLE", RADIANS)):
         value = units.get(key)
-        if value is not None and str(value).lower() != wanted:
-            raise TirError(file, f"[UNITS] {key}", f"{value!r}: only '{wanted}' is read")
+        if value is not None and str(value).lower() not in wanted:
+            raise TirError(file, f"[UNITS] {key}", f"{value!r}: only '{wanted[0]}' is read")
 
 
 @dataclass(frozen=True)

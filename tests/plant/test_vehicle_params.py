@@ -57,7 +57,7 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
         ("mu = 1.0", "mu = 0.0", "road.mu", "0.0 must be in (0, 2)"),
         ("mu = 1.0", 'mu = "wet"', "road.mu", "'wet' is not a number"),
         (
-            'lateral_model = "bilinear"',
+            'lateral_model = "magic-formula"',
             'lateral_model = "magic"',
             "tires.lateral_model",
             "'magic' is not one of",
