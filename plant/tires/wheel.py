@@ -2,7 +2,8 @@
 
 :class:`WheelTire` evaluates the same MF 5.2 equations as
 :meth:`~espsim.plant.tires.magic_formula.MagicFormula.forces` (to rounding, at equal friction
-scales) with every per-vehicle constant folded in at construction, and also returns the slope
+scales) with every per-vehicle constant folded in at construction (and cos(atan x), sin(2 atan x) in
+closed form), and also returns the slope
 ``dFx/dκ`` the wheel-spin integration needs. Plain floats, compiled with mypyc.
 
 Road friction (the rule): ``μ_road`` is the peak friction coefficient at the file's nominal
@@ -19,7 +20,7 @@ then pull the two sides of an axle in opposite directions instead of steering th
 from __future__ import annotations
 
 import math
-from math import atan, cos, sin
+from math import atan, cos, sin, sqrt
 
 from espsim.plant.tires.magic_formula import EPS, MagicFormula
 
@@ -105,14 +106,16 @@ class WheelTire:
         if ey > 1.0:
             ey = 1.0
         cy = self.cy
-        by = self.ky_scale * sin(2.0 * atan(fz * self.inv_pky2_fz0)) / (cy * dy + EPS)
+        z = fz * self.inv_pky2_fz0
+        by = self.ky_scale * (2.0 * z / (1.0 + z * z)) / (cy * dy + EPS)  # sin(2 atan z)
         ba = by * ay
         fy0 = (
             dy * sin(cy * atan(ba - ey * (ba - atan(ba))))
             + fz * (self.pvy1 + self.pvy2 * dfz) * scale_y
         )
         # -- combined: Fx weighted by side slip --
-        bxa = self.rbx1 * cos(atan(self.rbx2 * kappa))
+        w = self.rbx2 * kappa
+        bxa = self.rbx1 / sqrt(1.0 + w * w)  # cos(atan w)
         exa = self.rex1 + self.rex2 * dfz
         if exa > 1.0:
             exa = 1.0
@@ -120,13 +123,15 @@ class WheelTire:
             bxa, self.rcx1, exa, self.rhx1
         )
         # -- combined: Fy weighted by longitudinal slip, plus the κ-induced side force --
-        byk = self.rby1 * cos(atan(self.rby2 * (tan_alpha - self.rby3)))
+        w = self.rby2 * (tan_alpha - self.rby3)
+        byk = self.rby1 / sqrt(1.0 + w * w)
         eyk = self.rey1 + self.rey2 * dfz
         if eyk > 1.0:
             eyk = 1.0
         shyk = self.rhy1 + self.rhy2 * dfz
         gyk = _curve(byk, self.rcy1, eyk, kappa + shyk) / _curve(byk, self.rcy1, eyk, shyk)
-        dvyk = dy * (self.rvy1 + self.rvy2 * dfz) * cos(atan(self.rvy4 * tan_alpha))
+        w = self.rvy4 * tan_alpha
+        dvyk = dy * (self.rvy1 + self.rvy2 * dfz) / sqrt(1.0 + w * w)
         svyk = dvyk * sin(self.rvy5 * atan(self.rvy6 * kappa)) * self.lvyka
         fy = gyk * fy0 + svyk
         dfx = gxa * slope

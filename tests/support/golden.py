@@ -4,7 +4,10 @@
 (issue 12), regenerated since for deliberate changes (issue 13): exact sensor latency (the
 sedan's delayed IMU signals: its three runs' logs changed, the ESP-off and split-μ true states
 did not), then the wheel-speed sensors' minimum reading (0.1 km/h: the two sedan runs that
-come near standstill changed their logs only; states and metrics did not). A change that
+come near standstill changed their logs only; states and metrics did not), then the
+magic-formula tires of the packaged vehicles (sedan and article: MF 5.2 from their .tir files
+with slip relaxation, the sedan's Cf, Cr and calibration from its tire file: every run's log,
+true states and metrics changed). A change that
 moves a frame by one bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
