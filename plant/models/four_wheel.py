@@ -26,16 +26,23 @@ force (tires and resistance over mass), what an accelerometer reads.
 from __future__ import annotations
 
 import math
-from math import atan2, cos, hypot, sin
+from math import atan, atan2, cos, exp, hypot, sin
 from typing import NamedTuple
 
 from espsim.dbc.units import GRAVITY
 from espsim.plant.models.state import Inputs, VehicleState, Wheels
 from espsim.plant.models.tires import bilinear_lateral, pacejka_lateral
+from espsim.plant.tires.wheel import WheelTire
 from espsim.plant.vehicle import Vehicle
 
 V_EPS = 0.5
 """m/s: the smallest speed slips are divided by."""
+V_RELAX = 3.0
+"""m/s: below this speed the slip lag of the magic-formula tires fades out (its weight falls
+with the speed, to 1/6 at the 0.5 m/s floor): a relaxation length turns a slow tire into a
+lightly damped spring (a braked car on a bank rang at ±0.3 m/s² for 4 s; a car braked to rest
+from reversing overshot to +0.4 m/s), so near standstill the tires act on their present slip,
+as MF-Tyre's low-speed damping does."""
 V_ROLL = 0.05
 """m/s: below this speed rolling resistance fades linearly to zero (it opposes motion, it
 never drives the car backwards)."""
@@ -133,10 +140,57 @@ class FourWheel:
         self.drag = 0.5 * res.air_density_kg_m3 * res.drag_area_m2
         mu = vehicle.road.mu
         self.default_mu: Wheels = (mu, mu, mu, mu)
+        # magic-formula: one tire object per wheel (right-hand tires mirrored) and the slip lag
+        self.magic = tires.lateral_model == "magic-formula"
+        self.wheel_tires: list[WheelTire] = []
+        if self.magic:
+            if vehicle.tire_model is None:
+                raise ValueError(f"{vehicle.name}: magic-formula needs the tire of tires.tir_file")
+            ref = m * GRAVITY / 4.0  # the road's μ is the peak at the mean static load
+            left = WheelTire(vehicle.tire_model, False, ref)
+            right = WheelTire(vehicle.tire_model, True, ref)
+            self.wheel_tires = [left, right, left, right]
+        self.sigma_kappa = tires.relaxation_length_longitudinal_m
+        self.sigma_alpha = tires.relaxation_length_lateral_m
+        self.relaxed_slip: tuple[float, ...] = ()
+        """The lagged slips of the last pass (κ' ×4, tan α' ×4), for the next state."""
 
     def initial_state(self, speed_mps: float) -> VehicleState:
-        w = speed_mps / self.radius
-        return VehicleState(speed_mps, 0.0, 0.0, 0.0, 0.0, 0.0, (w, w, w, w))
+        """Driving straight at ``speed_mps`` on the default road, each wheel rolling freely:
+        at the slip where its tire gives no longitudinal force (a Magic Formula tire's shifts
+        put that a little off κ = 0)."""
+        if not self.magic:
+            w = speed_mps / self.radius
+            return VehicleState(speed_mps, 0.0, 0.0, 0.0, 0.0, 0.0, (w, w, w, w))
+        slips = [self.free_rolling_slip(i) for i in range(4)]
+        spin = [speed_mps * (1.0 + k) / self.radius for k in slips]
+        lagged = (*slips, 0.0, 0.0, 0.0, 0.0)
+        return VehicleState(
+            speed_mps,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            (spin[0], spin[1], spin[2], spin[3]),
+            0.0,
+            0.0,
+            lagged,
+        )
+
+    def free_rolling_slip(self, wheel: int) -> float:
+        """The slip ratio at which wheel ``wheel``'s tire gives Fx = 0 at its static load
+        (Newton's method from κ = 0), for a magic-formula tire; 0 otherwise."""
+        if not self.magic:
+            return 0.0
+        tire, fz, mu = self.wheel_tires[wheel], self.static_fz[wheel], self.default_mu[wheel]
+        kappa = 0.0
+        for _ in range(8):
+            fx, _, slope = tire.evaluate(kappa, 0.0, fz, mu)
+            if slope <= 0.0 or abs(fx) < 1e-9:
+                break
+            kappa -= fx / slope
+        return kappa
 
     # -- tire forces -----------------------------------------------------------------------
     def loads(self, ax: float, ay: float, normal: float = 1.0) -> Wheels:
@@ -189,6 +243,11 @@ class FourWheel:
         slip_per_load, cornering = self.slip_per_load, self.cornering_per_load
         torque_per_bar, brake_bar, omega = self.torque_per_bar, u.brake_bar, s.omega
         drive = u.drive_nm
+        magic, wheel_tires = self.magic, self.wheel_tires
+        sigma_k, sigma_a = self.sigma_kappa, self.sigma_alpha
+        lagged = s.tire_slip
+        lag = magic and len(lagged) == 8 and (sigma_k > 0.0 or sigma_a > 0.0)
+        relaxed = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         fx_body = fy_body = mz = 0.0
         omega_new = [0.0, 0.0, 0.0, 0.0]
         braking = False
@@ -207,21 +266,37 @@ class FourWheel:
             alpha = atan2(-vyw, vden)
             kappa = (omega[i] * radius - vxw) / vden
             fz = fzs[i]
-            limit = mus[i] * fz
-            c_alpha = cornering[i] * fz
-            if pacejka:
-                fy0 = pacejka_lateral(alpha, c_alpha, limit, shape, curvature)
+            if magic:
+                # slip lag over the distance rolled (exact for constant slip: no overshoot)
+                tan_alpha = vyw / vden
+                if lag:
+                    fade = vden / V_RELAX if vden < V_RELAX else 1.0
+                    lag_k = fade * exp(-vden * dt / sigma_k) if sigma_k > 0.0 else 0.0
+                    lag_a = fade * exp(-vden * dt / sigma_a) if sigma_a > 0.0 else 0.0
+                    kappa = kappa + (lagged[i] - kappa) * lag_k
+                    tan_alpha = tan_alpha + (lagged[i + 4] - tan_alpha) * lag_a
+                    alpha = -atan(tan_alpha)
+                else:
+                    lag_k = 0.0
+                relaxed[i], relaxed[i + 4] = kappa, tan_alpha
+                fx, fy, dfx = wheel_tires[i].evaluate(kappa, tan_alpha, fz, mus[i])
+                dfx *= 1.0 - lag_k  # ∂κ'/∂κ of this step
             else:
-                fy0 = bilinear_lateral(alpha, c_alpha, sat)
-            c_kappa = slip_per_load * fz
-            fx0 = c_kappa * kappa
-            mag = hypot(fx0, fy0)
-            if mag > limit:
-                scale = limit / mag
-                fx, fy = fx0 * scale, fy0 * scale
-                dfx = c_kappa * scale * (fy0 / mag) ** 2
-            else:
-                fx, fy, dfx = fx0, fy0, c_kappa
+                limit = mus[i] * fz
+                c_alpha = cornering[i] * fz
+                if pacejka:
+                    fy0 = pacejka_lateral(alpha, c_alpha, limit, shape, curvature)
+                else:
+                    fy0 = bilinear_lateral(alpha, c_alpha, sat)
+                c_kappa = slip_per_load * fz
+                fx0 = c_kappa * kappa
+                mag = hypot(fx0, fy0)
+                if mag > limit:
+                    scale = limit / mag
+                    fx, fy = fx0 * scale, fy0 * scale
+                    dfx = c_kappa * scale * (fy0 / mag) ** 2
+                else:
+                    fx, fy, dfx = fx0, fy0, c_kappa
             if rows is not None:
                 rows.append((fz, fx, fy, alpha, kappa, mus[i]))
             # -- body forces and wheel spin --
@@ -249,6 +324,8 @@ class FourWheel:
             if brake > 0.0 and w * w0 < 0.0:
                 w = 0.0  # the brake stops the wheel; it never reverses it
             omega_new[i] = w
+        if magic:
+            self.relaxed_slip = tuple(relaxed)
         return fx_body, fy_body, mz, omega_new, braking
 
     # -- integration -----------------------------------------------------------------------
@@ -274,4 +351,5 @@ class FourWheel:
         x_n = s.x + dt * (vx_n * c - vy_n * sn)
         y_n = s.y + dt * (vx_n * sn + vy_n * c)
         o = omega_new
-        return VehicleState(vx_n, vy_n, r_n, x_n, y_n, psi_n, (o[0], o[1], o[2], o[3]), ax, ay)
+        wheels = (o[0], o[1], o[2], o[3])
+        return VehicleState(vx_n, vy_n, r_n, x_n, y_n, psi_n, wheels, ax, ay, self.relaxed_slip)

@@ -33,6 +33,10 @@ class VehicleState(NamedTuple):
     reads (v̇x − vy·r on a flat road; minus gravity's in-plane component on a slope)."""
     ay: float = 0.0
     """Body-frame lateral specific force of the last step, m/s² (v̇y + vx·r on a flat road)."""
+    tire_slip: tuple[float, ...] = ()
+    """The lagged slips the magic-formula tires see (relaxation): κ' FL FR RL RR, then
+    tan α' (ISO: vy/|vx| of the wheel) FL FR RL RR; empty = none yet (start from the wheels'
+    slips). The other models leave it empty."""
 
     @property
     def side_slip(self) -> float:

@@ -14,6 +14,7 @@ from espsim.hil.loop.rig import resolve
 from espsim.hil.loop.run import RunConfig, run_lockstep
 from espsim.hil.report.metrics import metrics
 from espsim.hil.scenarios.scenario import available_scenarios, load_scenario
+from espsim.plant.tire_analysis import static_wheel_loads, wheel_tire
 from espsim.plant.vehicle import load_vehicle
 
 
@@ -25,14 +26,29 @@ def _run(scenario: str | Path, mu: float | None = None) -> dict[str, object]:
     return report["metrics"]
 
 
+def _sliding_deceleration(mu: float, decel: float) -> float:
+    """What locked tires give (their own force at κ = −1 at each axle's load under ``decel``'s
+    load transfer) plus rolling resistance, over the mass, m/s²."""
+    vehicle = load_vehicle("sedan").with_mu(mu)
+    b = vehicle.body
+    tire, (front, rear) = wheel_tire(vehicle), static_wheel_loads(vehicle)
+    shift = b.mass_kg * decel * b.cg_height_m / (b.cg_to_front_axle_m + b.cg_to_rear_axle_m) / 2
+    sliding = -2.0 * sum(
+        tire.evaluate(-1.0, 0.0, fz, mu)[0] for fz in (front + shift, rear - shift)
+    )
+    rolling = vehicle.resistance.rolling_resistance_coefficient * b.mass_kg * GRAVITY
+    return (sliding + rolling) / b.mass_kg
+
+
 @pytest.mark.parametrize("mu", [0.9, 0.3])
-def test_braking_stops_at_the_road_friction_with_locked_wheels(mu: float) -> None:
+def test_locked_wheels_brake_at_the_sliding_friction_not_the_peak(mu: float) -> None:
     m = _run("straight-braking", mu)
     assert m["stopped"] is True
     decel = m["mean_deceleration_mps2"]
     assert isinstance(decel, float)
-    # friction plus rolling resistance and drag (≈ 0.3 m/s² at 100 km/h), never more
-    assert 0.9 * mu * GRAVITY < decel < mu * GRAVITY + 0.4
+    # the tires' sliding force and rolling resistance, plus drag (≈ 0.15 m/s² on average)
+    assert decel == pytest.approx(_sliding_deceleration(mu, decel) + 0.1, abs=0.15)
+    assert decel < 0.8 * mu * GRAVITY  # well below the peak: ABS has room (the next issue)
     v0 = m["speed_at_brake_kph"] / KPH_PER_MPS  # type: ignore[operator]
     assert m["stopping_distance_m"] == pytest.approx(v0 * v0 / (2 * decel), rel=0.05)
     for wheel in ("fl", "fr", "rl", "rr"):  # 120 bar locks every wheel (no ABS yet)

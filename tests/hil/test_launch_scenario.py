@@ -53,20 +53,24 @@ def test_the_car_accelerates_at_what_its_driven_axle_can_hold(icy: dict, dry: di
         # at most the static front load's friction (the load moves rearwards as it pulls)
         assert 0.0 < m["mean_acceleration_mps2"] < mu * GRAVITY * front_share
     assert dry["mean_acceleration_mps2"] > 2.5 * icy["mean_acceleration_mps2"]
-    assert dry["time_to_target_s"] < icy["time_to_target_s"]
+    # on ice it may not reach the target speed at all in the run
+    assert icy["time_to_target_s"] is None or dry["time_to_target_s"] < icy["time_to_target_s"]
     assert abs(icy["heading_change_deg"]) < 0.5  # straight ahead on one friction
 
 
 def test_an_open_differential_on_split_mu_pulls_like_the_slippery_side(
     tmp_path: Path, icy: dict
 ) -> None:
-    """Equal torque to both front wheels: the wheel on ice spins and takes the engine to its
-    limit, so the wheel on asphalt gets no more than it; the car pulls as on ice, straight."""
+    """Equal torque to both front wheels: the wheel on ice spins, so the wheel on asphalt gets no
+    more torque than it (the spinning wheel's friction plus what spins it up); the car pulls
+    far weaker than on asphalt, a little better than on ice, and straight."""
     text = load_scenario("launch").path.read_text()
     split = tmp_path / "split.toml"
     split.write_text(text + "mu_left = 0.9\nmu_right = 0.2\n")
     m = _run(split)
-    assert m["mean_acceleration_mps2"] == pytest.approx(icy["mean_acceleration_mps2"], rel=0.25)
+    dry = _run("launch", mu=0.9)
+    split_accel = m["mean_acceleration_mps2"]
+    assert icy["mean_acceleration_mps2"] <= split_accel < 0.3 * dry["mean_acceleration_mps2"]
     assert m["driven_slip_max"] > 5 * TIRE_PEAK_SLIP
     assert abs(m["heading_change_deg"]) < 2.0
 

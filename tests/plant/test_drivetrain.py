@@ -132,7 +132,9 @@ def test_the_gearbox_shifts_up_under_full_throttle_and_down_when_slowing() -> No
     sim.on_step = lambda t, s, u: (gears.append(sim.engine.gear), rpms.append(sim.engine.speed))
     sim.advance_to(12.0)
     assert gears[0] == 1 and max(gears) >= 3  # started in first, went up through the box
-    assert all(b - a in (0, 1) for a, b in itertools.pairwise(gears))  # one gear at a time, up
+    assert all(b - a in (-1, 0, 1) for a, b in itertools.pairwise(gears))  # one at a time
+    shifts = [i for i, (a, b) in enumerate(itertools.pairwise(gears)) if a != b]
+    assert all(b - a >= 1000 for a, b in itertools.pairwise(shifts))  # ≥ 1 s apart (1 ms steps)
     assert max(rpms) / RAD_S_PER_RPM < p.upshift_rpm + 100.0  # it shifts before the limiter
     assert sim.state.vx > 80.0 / 3.6  # one fixed gear would stop at 58 km/h
     braked = PlantSimulation(

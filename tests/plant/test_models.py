@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import subprocess
@@ -17,6 +18,8 @@ from espsim.plant.driver import DriverInput, SineWithDwell
 from espsim.plant.models import MODELS, FourWheel, Inputs, VehicleState, make_model
 from espsim.plant.models.tires import friction_circle, pacejka_lateral
 from espsim.plant.simulation import PlantSimulation
+from espsim.plant.tire_analysis import figures as tire_figures
+from espsim.plant.tire_analysis import static_wheel_loads, wheel_tire
 from espsim.plant.vehicle import Vehicle, load_vehicle
 
 DT = 0.001
@@ -80,9 +83,26 @@ def test_bilinear_saturates_both_signs_symmetrically() -> None:
 
 
 def test_four_wheel_steady_state_matches_linear_for_small_inputs() -> None:
+    """The assignment car's file keeps seed 000's Cf, Cr for the bicycle models; its four-wheel
+    model runs on the tire file, so the linear bicycle to agree with is the one with that tire's
+    cornering stiffness at the static loads."""
     vehicle = load_vehicle("assignment").with_mu(1.0)
+    tire, (front, rear) = wheel_tire(vehicle), static_wheel_loads(vehicle)
+    mu = vehicle.road.mu
+    same_tire = dataclasses.replace(
+        vehicle,
+        tires=dataclasses.replace(
+            vehicle.tires,
+            front_axle_cornering_stiffness_n_per_rad=2.0
+            * front
+            * tire_figures(tire, front, mu)["cornering_stiffness_per_load_per_rad"],
+            rear_axle_cornering_stiffness_n_per_rad=2.0
+            * rear
+            * tire_figures(tire, rear, mu)["cornering_stiffness_per_load_per_rad"],
+        ),
+    )
     u = Inputs(steer_rad=0.01)
-    linear = _run("linear", vehicle, 20.0, u, 6.0)[-1]
+    linear = _run("linear", same_tire, 20.0, u, 6.0)[-1]
     four = _run("four-wheel", vehicle, 20.0, u, 6.0)[-1]
     assert four.r == pytest.approx(linear.r, rel=0.02)
     assert four.vx == pytest.approx(20.0, rel=0.02)  # coasting: slow induced-drag loss
@@ -93,26 +113,33 @@ def test_braking_while_coasting_only_decelerates() -> None:
     model = FourWheel(vehicle)
     s = model.initial_state(25.0)
     speeds = [s.vx]
-    for bar in (30.0, 200.0):  # moderate, then enough to lock every wheel
+    for bar, steps in ((30.0, 2000), (200.0, 4000)):  # moderate, then enough to lock all
         u = Inputs(brake_bar=(bar, bar, bar, bar))
-        for _ in range(2000):
+        for _ in range(steps):
             s = model.step(s, u, DT)
             assert all(math.isfinite(v) for v in (s.vx, s.vy, s.r, *s.omega))
             speeds.append(s.vx)
     assert all(b <= a + 1e-12 for a, b in itertools.pairwise(speeds))
-    assert abs(s.vx) < 1e-6 and s.omega == (0.0, 0.0, 0.0, 0.0)  # at rest, wheels held
+    # at rest, wheels held (the tire file's horizontal shift S_Hx leaves a 0.17 mm/s creep)
+    assert abs(s.vx) < 1e-3 and s.omega == (0.0, 0.0, 0.0, 0.0)
     assert speeds[1000] < 25.0 - 2.0
 
 
-def test_locked_wheels_slide_at_the_friction_limit() -> None:
-    vehicle = load_vehicle("assignment").with_mu(0.5)
+@pytest.mark.parametrize("mu", [0.5, 0.9])
+def test_locked_wheels_slide_at_the_sliding_friction_not_the_peak(mu: float) -> None:
+    vehicle = load_vehicle("assignment").with_mu(mu)
     model = FourWheel(vehicle)
     s = model.initial_state(20.0)
     u = Inputs(brake_bar=(200.0,) * 4)
     for _ in range(300):
         s = model.step(s, u, DT)
     assert s.omega == (0.0, 0.0, 0.0, 0.0)
-    assert s.ax == pytest.approx(-0.5 * 9.81, rel=0.02)  # all wheels sliding: −μ·g
+    # the tire's own force at κ = −1 at each wheel's load (from the tire, not the model)
+    tire, loads = wheel_tire(vehicle), model.forces(s, u).fz
+    sliding = sum(-tire.evaluate(-1.0, 0.0, fz, mu)[0] for fz in loads)
+    resistance = vehicle.resistance.rolling_resistance_coefficient * 9.81 * vehicle.body.mass_kg
+    assert -s.ax * vehicle.body.mass_kg == pytest.approx(sliding + resistance, rel=0.02)
+    assert -s.ax < 0.85 * mu * 9.81  # well below the peak
 
 
 def test_split_mu_braking_yaws_towards_the_high_friction_side() -> None:
@@ -122,7 +149,10 @@ def test_split_mu_braking_yaws_towards_the_high_friction_side() -> None:
     assert s.r > 0.05  # left wheels brake harder: the car turns left
 
 
-def test_every_tire_stays_inside_its_friction_circle() -> None:
+def test_every_tire_stays_inside_its_friction_ellipse() -> None:
+    """The magic-formula tires: (Fx/Dx')² + (Fy/Dy')² with each wheel's pure-slip peaks D'
+    (peak plus vertical shift, at its load and road) stays at 1, up to the smoothstep fade of the
+    limit near pure slip (measured 1.0006 on the article, 1.013 on the assignment car)."""
     vehicle = load_vehicle("article")
     driver = DriverInput(
         "swd+brake",
@@ -137,15 +167,25 @@ def test_every_tire_stays_inside_its_friction_circle() -> None:
     worst = 0.0
     count = 0
     before = sim.state
+    tire = vehicle.tire_model
+    assert tire is not None
+    p, q, fz0 = tire.longitudinal, tire.lateral, tire.fz_nominal_n * tire.scaling.lfzo
+    ref = vehicle.body.mass_kg * 9.81 / 4.0  # where the road's μ is the peak
+    mu_x = p.pdx1 + p.pdx2 * (ref - fz0) / fz0
+    mu_y = q.pdy1 + q.pdy2 * (ref - fz0) / fz0
     while sim.t < driver.duration_s:
         sim.step()
         f = model.forces(before, sim.inputs)
         for fz, fx, fy, mu in zip(f.fz, f.fx, f.fy, f.mu, strict=True):
-            worst = max(worst, math.hypot(fx, fy) - mu * fz)
+            dfz = (fz - fz0) / fz0
+            dx = fz * mu / mu_x * (p.pdx1 + p.pdx2 * dfz + abs(p.pvx1 + p.pvx2 * dfz))
+            dy = fz * mu / mu_y * (q.pdy1 + q.pdy2 * dfz + abs(q.pvy1 + q.pvy2 * dfz))
+            if fz > 0.0:
+                worst = max(worst, (fx / dx) ** 2 + (fy / dy) ** 2)
             count += 1
         before = sim.state
     assert count == 4 * 4000
-    assert worst <= 1e-6
+    assert 0.9 < worst <= 1.02  # at the limit, never beyond it
 
 
 def test_deterministic() -> None:
@@ -214,7 +254,8 @@ def test_rolling_resistance_and_drag_slow_a_coasting_car() -> None:
     assert s.ax == pytest.approx(expected, rel=1e-6)
     assert load_vehicle("article").resistance.drag_area_m2 == 0.0
     plain = FourWheel(load_vehicle("article"))
-    assert plain.step(plain.initial_state(30.0), Inputs(), DT).ax == 0.0
+    # free-rolling tires give no force (to the rounding of their zero-force slip)
+    assert plain.step(plain.initial_state(30.0), Inputs(), DT).ax == pytest.approx(0.0, abs=1e-9)
 
 
 @pytest.mark.processes

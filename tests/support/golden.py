@@ -18,8 +18,11 @@ HCU_BrakePressure with the master-cylinder pressure, all five pressures in 0.25 
 the four runs without driver braking changed their logs only, their states and metrics did
 not; split-μ braking, where the driver brakes, changed states and metrics (the ESP's targets
 are max(measured master-cylinder pressure, its own) instead of the HCU taking max(true driver
-pressure, request)). A change that moves a frame by one bit, or a state by one ulp, fails
-``tests/hil/test_golden.py``.
+pressure, request)). Then the magic-formula tires of the packaged vehicles (sedan and article:
+MF 5.2 from their .tir files with slip relaxation and the sliding-direction correction, the
+sedan's Cf, Cr and calibration from its tire file; the wheels start at their free-rolling
+slip): every run's log, true states and metrics changed. A change that moves a frame by one
+bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
 """
