@@ -263,10 +263,9 @@ class FourWheel:
             vden = abs(vxw)
             if vden < V_EPS:
                 vden = V_EPS
-            alpha = atan2(-vyw, vden)
             kappa = (omega[i] * radius - vxw) / vden
             fz = fzs[i]
-            if magic:
+            if magic:  # (the slip angle itself only for the rows)
                 # slip lag over the distance rolled (exact for constant slip: no overshoot)
                 tan_alpha = vyw / vden
                 if lag:
@@ -275,13 +274,14 @@ class FourWheel:
                     lag_a = fade * exp(-vden * dt / sigma_a) if sigma_a > 0.0 else 0.0
                     kappa = kappa + (lagged[i] - kappa) * lag_k
                     tan_alpha = tan_alpha + (lagged[i + 4] - tan_alpha) * lag_a
-                    alpha = -atan(tan_alpha)
                 else:
                     lag_k = 0.0
+                alpha = -atan(tan_alpha) if rows is not None else 0.0
                 relaxed[i], relaxed[i + 4] = kappa, tan_alpha
                 fx, fy, dfx = wheel_tires[i].evaluate(kappa, tan_alpha, fz, mus[i])
                 dfx *= 1.0 - lag_k  # ∂κ'/∂κ of this step
             else:
+                alpha = atan2(-vyw, vden)
                 limit = mus[i] * fz
                 c_alpha = cornering[i] * fz
                 if pacejka:

@@ -99,6 +99,8 @@ class WheelTire:
         self.rey1, self.rey2, self.rhy1, self.rhy2 = q.rey1, q.rey2, q.rhy1, q.rhy2
         self.rvy1, self.rvy2, self.rvy4 = q.rvy1, q.rvy2, q.rvy4
         self.rvy5, self.rvy6, self.lvyka = q.rvy5, q.rvy6, s.lvyka
+        self.kappa_side = q.rvy6 != 0.0 and (q.rvy1 != 0.0 or q.rvy2 != 0.0) and s.lvyka != 0.0
+        """False when the κ-induced side force is 0 for every slip (RVY6 = 0: sin(atan 0))."""
 
     def evaluate(
         self, kappa: float, tan_alpha: float, fz: float, mu: float
@@ -172,10 +174,11 @@ class WheelTire:
             eyk = 1.0
         shyk = self.rhy1 + self.rhy2 * dfz
         gyk = _curve(byk, self.rcy1, eyk, kappa + shyk) / _curve(byk, self.rcy1, eyk, shyk)
-        w = self.rvy4 * tan_alpha
-        dvyk = dy * (self.rvy1 + self.rvy2 * dfz) / sqrt(1.0 + w * w)
-        svyk = dvyk * sin(self.rvy5 * atan(self.rvy6 * kappa)) * self.lvyka
-        fy = gyk * fy0 + svyk
+        fy = gyk * fy0
+        if self.kappa_side:  # the κ-induced side force
+            w = self.rvy4 * tan_alpha
+            dvyk = dy * (self.rvy1 + self.rvy2 * dfz) / sqrt(1.0 + w * w)
+            fy += dvyk * sin(self.rvy5 * atan(self.rvy6 * kappa)) * self.lvyka
         dfx = gxa * slope
         if dfx < 0.0 or spinning:
             dfx = 0.0

@@ -318,3 +318,20 @@ def test_analyze_tires_json(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
 def _bilinear(tmp_path: Path) -> str:
     path = _variant(tmp_path, 'lateral_model = "magic-formula"', 'lateral_model = "bilinear"')
     return str(path)
+
+
+@pytest.mark.parametrize("name", VEHICLES)
+def test_a_wheel_spinning_beyond_kappa_1_keeps_the_sliding_force(name: str) -> None:
+    """Driving slip κ > 1 (the circumference faster than twice the car): the force of κ = 1,
+    not the file's extrapolation falling towards sin(C·π/2) of the peak."""
+    vehicle = load_vehicle(name)
+    tire = WheelTire(_tire(name))
+    fz, mu = static_wheel_loads(vehicle)[0], vehicle.road.mu
+    at_one = tire.evaluate(1.0, 0.0, fz, mu)
+    for kappa in (1.5, 5.0, 50.0):
+        fx, fy, slope = tire.evaluate(kappa, 0.0, fz, mu)
+        assert (fx, fy) == pytest.approx(at_one[:2], rel=1e-12, abs=1e-9)
+        assert slope == 0.0
+    peak = max(tire.evaluate(k, 0.0, fz, mu)[0] for k in np.linspace(0, 1, 101))
+    asymptote = math.sin(_tire(name).longitudinal.pcx1 * math.pi / 2)  # where it would fall
+    assert at_one[0] > 1.5 * asymptote * peak
