@@ -124,6 +124,19 @@ class Diagnostics:
     steering_model_error_deg_s: float = param(positive, "deg/s")
     steering_plausibility_s: float = param(positive, "s")
     degraded_release_s: float = param(positive, "s", "brake requests ramp to zero in this time")
+    master_cylinder_mismatch_bar: float = param(
+        positive,
+        "bar",
+        "a wheel the ESP does not control must read the master-cylinder pressure within this "
+        "(or 30 % of it, whichever is larger)",
+        default=10.0,
+    )
+    master_cylinder_plausibility_s: float = param(
+        positive,
+        "s",
+        "mismatch for this long: implausible (longer than a brake step takes to fill the wheels)",
+        default=0.5,
+    )
 
 
 @dataclass(frozen=True)

@@ -39,8 +39,14 @@ DTCS: dict[str, DtcDefinition] = {
             "wss_lost", "U0121", "Lost communication with wheel speed sensors (ABS module)"
         ),
         DtcDefinition("hcu_lost", "U0129", "Lost communication with brake system control module"),
+        DtcDefinition("ems_lost", "U0100", "Lost communication with ECM/PCM A (engine ECU)"),
         DtcDefinition("yaw_implausible", "C0196", "Yaw rate sensor: signal implausible"),
         DtcDefinition("steering_implausible", "C0455", "Steering angle sensor: signal implausible"),
+        DtcDefinition(
+            "master_cylinder_implausible",
+            "C0131",
+            "Master-cylinder pressure sensor: signal implausible",
+        ),
     )
 }
 

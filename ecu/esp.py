@@ -77,6 +77,8 @@ class EspInputs(NamedTuple):
     hcu: InputHealth
     master_cylinder_bar: float | None = None
     """The driver's master-cylinder pressure (HCU_MasterCylinderPressure), bar."""
+    ems: InputHealth | None = None
+    """The engine ECU's frames (EMS_EngineTorque); None where the ECU runs without one."""
 
 
 class EspOutputs(NamedTuple):
@@ -122,6 +124,9 @@ class EspFunction:
         d = cal.diagnostics
         self._yaw_check = Debounce(d.yaw_plausibility_s)
         self._steer_check = Debounce(d.steering_plausibility_s)
+        self._master_check = Debounce(d.master_cylinder_plausibility_s)
+        self._controlled: Flags = NO_WHEEL
+        """The wheels the last cycle's request put under the ESP's control."""
         self._recovered = Debounce(d.recovery_debounce_s)
         self.state = EspState.INIT if enabled else EspState.OFF
         self.requested: Wheels = ZERO4
@@ -168,6 +173,13 @@ class EspFunction:
             ("hcu_lost", inp.hcu),
         ):
             self.dtcs.report(key, health.lost(now, d.init_timeout_s), now)
+        if inp.ems is not None:
+            self.dtcs.report("ems_lost", inp.ems.lost(now, d.init_timeout_s), now)
+        self.dtcs.report(
+            "master_cylinder_implausible",
+            self._master_cylinder_implausible(now, inp.master_cylinder_bar, inp.pressures_bar),
+            now,
+        )
         r_wheels = self._wheel_yaw_rate(wheels, delta, inp.pressures_bar)
         self.dtcs.report(
             "yaw_implausible",
@@ -221,6 +233,7 @@ class EspFunction:
             )
         active = max(self.requested) > 0.0  # pressures are never negative
         controlled, targets = brake_request(self.requested, inp.master_cylinder_bar)
+        self._controlled = controlled
         torque = 0.0
         if command.intervening:
             raw = cal.allocation.torque_reduction_per_nm * abs(command.mz)
@@ -269,6 +282,21 @@ class EspFunction:
             for p, p0 in zip(self.requested, self._release_from, strict=True)
         )
         self.controller.reset()
+
+    def _master_cylinder_implausible(
+        self, now: float, master_bar: float | None, pressures: Wheels | None
+    ) -> bool:
+        """True once a wheel the ESP does not control has read other than the master cylinder
+        (by more than the mismatch, or 30 % of the pressure) for the plausibility time: the
+        open inlet valve passes the driver's pressure, so one of the two sensors is wrong."""
+        if master_bar is None or pressures is None:
+            return self._master_check.update(False, now)
+        allowed = max(self.cal.diagnostics.master_cylinder_mismatch_bar, 0.3 * master_bar)
+        worst = 0.0
+        for i in range(4):
+            if not self._controlled[i]:
+                worst = max(worst, abs(pressures[i] - master_bar))
+        return self._master_check.update(worst > allowed, now)
 
     def _wheel_yaw_rate(
         self, wheels: tuple[float | None, ...] | None, delta: float, pressures: Wheels | None

@@ -37,6 +37,8 @@ WHEELS = ("FL", "FR", "RL", "RR")
 _WHEEL_SPEEDS = tuple(f"WSS_Speed{w}" for w in WHEELS)
 _PRESSURES = tuple(f"HCU_Pressure{w}" for w in WHEELS)
 _INPUTS = ("SAS_SteeringAngle", "IMU_YawRateAccel", "WSS_WheelSpeeds", "HCU_BrakePressure")
+_ENGINE = "EMS_EngineTorque"
+"""The engine ECU's message: watched for lost communication (U0100)."""
 
 
 class EcuNode:
@@ -202,6 +204,7 @@ class EcuNode:
             wss=_health(wss, now),
             hcu=_health(hcu, now),
             master_cylinder_bar=master,
+            ems=_health(rx[_ENGINE], now),
         )
 
     # -- frames out ------------------------------------------------------------------------

@@ -49,13 +49,14 @@ def test_frames_cycle_times_and_task_monitor() -> None:
     status = rx["ESP_Status"].values
     assert status["ESP_State"] == int(EspState.DEGRADED)  # no sensors on this bus
     assert status["ESP_WarningLamp"] == 1
-    assert status["ESP_ActiveDTCs"] == 4
+    assert status["ESP_ActiveDTCs"] == 5  # every input lost, the engine ECU's too
     monitor = rx["ESP_Monitor"].values
     assert monitor["ESPMon_OverrunCount"] == ecu.overruns
     assert monitor["ESPMon_CycleTimeLast"] > 0  # measured: its bound is the test below
     summary = ecu.summary()
     assert summary["cycles"] == 101
-    assert {d["code"] for d in summary["dtcs"]} == {"U0126", "U0123", "U0121", "U0129"}  # type: ignore[index,union-attr]
+    codes = {d["code"] for d in summary["dtcs"]}  # type: ignore[index,union-attr]
+    assert codes == {"U0126", "U0123", "U0121", "U0129", "U0100"}
 
 
 @pytest.mark.realtime

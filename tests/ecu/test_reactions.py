@@ -25,6 +25,7 @@ INPUTS = {
     "IMU_YawRateAccel": ("U0123", "IMU"),
     "WSS_WheelSpeeds": ("U0121", "WSS"),
     "HCU_BrakePressure": ("U0129", "HCU"),
+    "EMS_EngineTorque": ("U0100", "EMS"),
 }
 COMM_FAULTS = ["drop", "corrupt_crc", "freeze_counter", "bit_flip", "bus_off", "delay"]
 ARTICLE_SWD: dict[str, Any] = {
@@ -56,6 +57,10 @@ VALUE_CASES: list[tuple[str, str, str, float | None, str | None]] = [
     ("HCU_BrakePressure", "gain", "HCU_PressureFL", 1.1, None),
     ("HCU_BrakePressure", "random", "HCU_PressureRL", 0.5, None),
     ("HCU_BrakePressure", "freeze", "HCU_PressureFR", None, None),
+    ("HCU_BrakePressure", "value", "HCU_MasterCylinderPressure", 80.0, "C0131"),
+    ("HCU_BrakePressure", "offset", "HCU_MasterCylinderPressure", 3.0, None),
+    ("HCU_BrakePressure", "random", "HCU_MasterCylinderPressure", 0.5, None),
+    ("EMS_EngineTorque", "value", "EMS_ActualTorque", 100.0, None),
 ]
 
 

@@ -152,3 +152,14 @@ def test_braking_in_a_turn_holds_the_steering_wheel_and_judges_one_second_later(
     assert m["lat_accel_before_mps2"] == pytest.approx(  # v²/R with the IMU's reading
         (entry / KPH_PER_MPS) ** 2 / p.radius_m, rel=0.08
     )
+
+
+@pytest.mark.parametrize("scenario", ["straight-braking", "split-mu-braking"])
+def test_driver_braking_is_no_master_cylinder_fault(scenario: str) -> None:
+    """The master cylinder steps to 120 bar in 0.2 s; the wheels follow at their build rate,
+    so for a moment they read less than it: shorter than the plausibility time, no C0131."""
+    setup = resolve(scenario, "sedan")
+    cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, bus="inproc")
+    report = metrics(cfg, run_lockstep(cfg))
+    codes = [d["code"] for d in report["ecu"]["dtcs"]]  # type: ignore[index]
+    assert "C0131" not in codes
