@@ -22,11 +22,13 @@ MIN_STEP_DEG = 1.0
 """deg: a steering step smaller than this is sensor noise, not a step."""
 
 
-def _value_at(t: np.ndarray, v: np.ndarray, when: float) -> float:
+def value_at(t: np.ndarray, v: np.ndarray, when: float) -> float:
+    """``v(t)`` at ``when``, linearly interpolated."""
     return float(np.interp(when, t, v))
 
 
-def _first(condition: np.ndarray) -> int | None:
+def first_index(condition: np.ndarray) -> int | None:
+    """The first index where ``condition`` holds; None if it never does."""
     idx = np.flatnonzero(condition)
     return int(idx[0]) if idx.size else None
 
@@ -52,7 +54,7 @@ def fmvss126(
         "amplitude_deg": amplitude_deg,
         "reference_amplitude_deg": reference_amplitude_deg,
     }
-    i_bos = _first(np.abs(swa) >= FMVSS126_BOS_DEG)
+    i_bos = first_index(np.abs(swa) >= FMVSS126_BOS_DEG)
     if i_bos is None:
         out.update(verdict="invalid", reason="the steering never reached 5 degrees")
         return out
@@ -64,7 +66,7 @@ def fmvss126(
         out.update(verdict="invalid", reason="the steering did not return to zero")
         return out
     cos = float(t[i_peak2 + int(after[0])])
-    crossing = _first(direction * swa[i_bos:] < 0.0)
+    crossing = first_index(direction * swa[i_bos:] < 0.0)
     if crossing is None:
         out.update(verdict="invalid", reason="the steering never changed sign")
         return out
@@ -72,8 +74,8 @@ def fmvss126(
     window = (t >= t[i_cross]) & (t <= cos + 1.75)
     second = -direction * yaw_rate[window]
     peak = float(second.max()) if second.size else 0.0
-    r1 = -direction * _value_at(t, yaw_rate, cos + 1.0)
-    r175 = -direction * _value_at(t, yaw_rate, cos + 1.75)
+    r1 = -direction * value_at(t, yaw_rate, cos + 1.0)
+    r175 = -direction * value_at(t, yaw_rate, cos + 1.75)
     ratio1 = r1 / peak if peak > 0 else math.inf
     ratio175 = r175 / peak if peak > 0 else math.inf
     # lateral displacement: ∫∫ ay dt² from BOS, in the initial steer direction
@@ -134,7 +136,7 @@ def step_response(
     if not t.size:
         return {"reason": "no steering-angle frames"}
     final_swa = float(np.mean(swa[t >= t[-1] - 1.0]))
-    i50 = _first(np.abs(swa) >= 0.5 * abs(final_swa))
+    i50 = first_index(np.abs(swa) >= 0.5 * abs(final_swa))
     if i50 is None or abs(final_swa) < MIN_STEP_DEG:
         return {"reason": "no steering step"}
     t50 = float(t[i50])
@@ -143,7 +145,7 @@ def step_response(
         steady = float(np.mean(v[tt >= tt[-1] - 1.0]))
         sign = 1.0 if steady >= 0 else -1.0
         after = tt >= t50
-        i90 = _first(after & (sign * v >= 0.9 * abs(steady)))
+        i90 = first_index(after & (sign * v >= 0.9 * abs(steady)))
         ipk = int(np.argmax(np.where(after, sign * v, -np.inf)))
         return {
             f"{name}_steady": steady,
@@ -216,7 +218,7 @@ def split_mu_braking(
 ) -> dict[str, Any]:
     """Split-μ straight-line braking: stopping time (s of the run), distance travelled (m,
     along the path, also when the car spins), heading and lateral deviation at the stop."""
-    stop = _first(_stopped(vx, vy, r))
+    stop = first_index(_stopped(vx, vy, r))
     end = stop if stop is not None else len(t) - 1
     return {
         "stopped": stop is not None,
@@ -247,10 +249,10 @@ def straight_braking(
     """Straight-line braking from ``brake_start_s``: stopping time (s from the brake start),
     distance (m), mean deceleration (m/s²), and each wheel's time locked (s, from its
     reported wheel speed while the car moved; FL FR RL RR)."""
-    start = _first(t >= brake_start_s)
+    start = first_index(t >= brake_start_s)
     if start is None:
         return {"stopped": False, "reason": "the run ended before the brake"}
-    stop = _first((t > t[start]) & _stopped(vx, vy, r))
+    stop = first_index((t > t[start]) & _stopped(vx, vy, r))
     end = stop if stop is not None else len(t) - 1
     elapsed = float(t[end] - t[start])
     moving = np.interp(wheel_t, t, np.hypot(vx, vy)) > MOVING_ABOVE_MPS
@@ -298,98 +300,4 @@ def mu_jump(
         "lat_accel_before_mps2": float(ay[before].mean()),
         "lat_accel_end_mps2": float(ay[-max(1, int(before.sum())) :].mean()),
         "max_side_slip_after_deg": float(np.degrees(np.abs(side_slip_rad[truth_after]).max())),
-    }
-
-
-def braking_in_turn(
-    t: np.ndarray,
-    vx: np.ndarray,
-    vy: np.ndarray,
-    r: np.ndarray,
-    psi: np.ndarray,
-    beta: np.ndarray,
-    imu_t: np.ndarray,
-    yaw_rate_deg_s: np.ndarray,
-    ay: np.ndarray,
-    brake_start_s: float,
-    after_s: float = 1.0,
-    window_s: float = 0.2,
-) -> dict[str, Any]:
-    """ISO 7975 braking in a turn: the steady state before the brake (yaw rate and ay from the
-    IMU averaged over ``window_s``; speed and the path's radius, speed over the rate of the
-    course angle ψ + β, from the truth) against the car
-    ``after_s`` later: yaw-rate and ay ratios, mean deceleration, and the heading deviation
-    ψ(t0 + Δt) − ψ(t0) − r(t0)·Δt (positive: the car turned in more than it was turning)."""
-    t0, t1 = brake_start_s, brake_start_s + after_s
-    if t[-1] < t1:
-        return {"reason": f"the run ended before {t1:g} s"}
-    before = (imu_t >= t0 - window_s) & (imu_t < t0)
-    r0 = float(yaw_rate_deg_s[before].mean())
-    ay0 = float(ay[before].mean())
-    r1 = _value_at(imu_t, yaw_rate_deg_s, t1)
-    ay1 = _value_at(imu_t, ay, t1)
-    speed = np.hypot(vx, vy)
-    v0, v1 = _value_at(t, speed, t0), _value_at(t, speed, t1)
-    psi0, psi1 = _value_at(t, psi, t0), _value_at(t, psi, t1)
-    course = psi + beta
-    course_rate = (_value_at(t, course, t0) - _value_at(t, course, t0 - window_s)) / window_s
-    after = t >= t0
-    return {
-        "speed_at_brake_kph": v0 * KPH_PER_MPS,
-        "yaw_rate_before_deg_s": r0,
-        "lat_accel_before_mps2": ay0,
-        "radius_before_m": v0 / abs(course_rate) if course_rate else None,
-        "mean_deceleration_mps2": (v0 - v1) / after_s,
-        "yaw_rate_ratio": r1 / r0 if r0 else None,
-        "lat_accel_ratio": ay1 / ay0 if ay0 else None,
-        "heading_deviation_deg": math.degrees(psi1 - psi0) - r0 * after_s,
-        "max_side_slip_after_deg": float(np.degrees(np.abs(beta[after]).max())),
-    }
-
-
-SLIP_SPEED_FLOOR_MPS = 0.5
-"""m/s: slips divide by the car's speed, but at least this (as the plant's tires do)."""
-
-
-def launch(
-    t: np.ndarray,
-    vx: np.ndarray,
-    psi: np.ndarray,
-    start_s: float,
-    target_kph: float,
-    wheel_t: np.ndarray,
-    driven_kph: list[np.ndarray],
-    imu_t: np.ndarray,
-    yaw_rate: np.ndarray,
-) -> dict[str, Any]:
-    """A launch from ``start_s`` (throttle applied): the driven wheels' slip
-    (ω·R − vx)/max(vx, 0.5 m/s) from their reported speeds against the true speed (max and
-    mean over the wheels and the run after the start), the mean acceleration over the run and
-    up to ``target_kph`` (m/s², None when not reached), the yaw-rate peak (deg/s, CAN) and the
-    heading change (deg, truth)."""
-    start = _first(t >= start_s)
-    if start is None:
-        return {"reason": "the run ended before the throttle"}
-    after = wheel_t >= start_s
-    speed = np.interp(wheel_t[after], t, vx)
-    slips = [
-        (w[after] / KPH_PER_MPS - speed) / np.maximum(speed, SLIP_SPEED_FLOOR_MPS)
-        for w in driven_kph
-    ]
-    slip = np.concatenate(slips) if slips else np.zeros(1)
-    elapsed = float(t[-1] - t[start])
-    target = target_kph / KPH_PER_MPS
-    reached = _first((t >= start_s) & (vx >= target))
-    to_target = float(t[reached] - t[start]) if reached is not None else None
-    gain_to_target = float(vx[reached] - vx[start]) if reached is not None else 0.0
-    yaw = np.abs(yaw_rate[imu_t >= start_s])
-    return {
-        "driven_slip_max": float(slip.max()),
-        "driven_slip_mean": float(slip.mean()),
-        "mean_acceleration_mps2": float(vx[-1] - vx[start]) / elapsed if elapsed > 0 else None,
-        "time_to_target_s": to_target,
-        "mean_acceleration_to_target_mps2": gain_to_target / to_target if to_target else None,
-        "final_speed_kph": float(vx[-1] * KPH_PER_MPS),
-        "yaw_rate_peak_deg_s": float(yaw.max()) if yaw.size else 0.0,
-        "heading_change_deg": math.degrees(float(psi[-1] - psi[start])),
     }

@@ -4,13 +4,16 @@ in :mod:`~espsim.hil.scenarios.maneuvers`)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from espsim.dbc.paramfile import above_below, between, non_negative, param, positive
 from espsim.dbc.units import KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
-from espsim.hil.scenarios import evaluation
+from espsim.hil.scenarios.evaluation import first_index
 from espsim.plant.driver import DriverInput, SplitMu
 from espsim.plant.vehicle import Vehicle
 
@@ -55,6 +58,54 @@ def driver(s: Scenario, v: Vehicle) -> DriverInput:
     return DriverInput(s.name, speed, s.duration_s, mu=mu, throttle_pct=throttle)
 
 
+SLIP_SPEED_FLOOR_MPS = 0.5
+"""m/s: slips divide by the car's speed, but at least this (as the plant's tires do)."""
+
+
+def launch_metrics(
+    t: np.ndarray,
+    vx: np.ndarray,
+    psi: np.ndarray,
+    start_s: float,
+    target_kph: float,
+    wheel_t: np.ndarray,
+    driven_kph: list[np.ndarray],
+    imu_t: np.ndarray,
+    yaw_rate: np.ndarray,
+) -> dict[str, Any]:
+    """A launch from ``start_s`` (throttle applied): the driven wheels' slip
+    (ω·R − vx)/max(vx, 0.5 m/s) from their reported speeds against the true speed (max and
+    mean over the wheels and the run after the start), the mean acceleration over the run and
+    up to ``target_kph`` (m/s², None when not reached), the yaw-rate peak (deg/s, CAN) and the
+    heading change (deg, truth)."""
+    start = first_index(t >= start_s)
+    if start is None:
+        return {"reason": "the run ended before the throttle"}
+    after = wheel_t >= start_s
+    speed = np.interp(wheel_t[after], t, vx)
+    slips = [
+        (w[after] / KPH_PER_MPS - speed) / np.maximum(speed, SLIP_SPEED_FLOOR_MPS)
+        for w in driven_kph
+    ]
+    slip = np.concatenate(slips) if slips else np.zeros(1)
+    elapsed = float(t[-1] - t[start])
+    target = target_kph / KPH_PER_MPS
+    reached = first_index((t >= start_s) & (vx >= target))
+    to_target = float(t[reached] - t[start]) if reached is not None else None
+    gain_to_target = float(vx[reached] - vx[start]) if reached is not None else 0.0
+    yaw = np.abs(yaw_rate[imu_t >= start_s])
+    return {
+        "driven_slip_max": float(slip.max()),
+        "driven_slip_mean": float(slip.mean()),
+        "mean_acceleration_mps2": float(vx[-1] - vx[start]) / elapsed if elapsed > 0 else None,
+        "time_to_target_s": to_target,
+        "mean_acceleration_to_target_mps2": gain_to_target / to_target if to_target else None,
+        "final_speed_kph": float(vx[-1] * KPH_PER_MPS),
+        "yaw_rate_peak_deg_s": float(yaw.max()) if yaw.size else 0.0,
+        "heading_change_deg": math.degrees(float(psi[-1] - psi[start])),
+    }
+
+
 def evaluate(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle) -> dict[str, Any]:
     if truth is None:
         return {"verdict": None, "reason": "needs the plant's speed"}
@@ -62,7 +113,7 @@ def evaluate(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle) ->
     driven = DRIVEN[v.drivetrain.layout]
     wheels = [trace.signal("WSS_WheelSpeeds", f"WSS_Speed{w}") for w in driven]
     imu_t, yaw = trace.signal("IMU_YawRateAccel", "IMU_YawRate")
-    result = evaluation.launch(
+    result = launch_metrics(
         truth.array("t"),
         truth.array("vx"),
         truth.array("psi"),

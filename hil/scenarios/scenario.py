@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from espsim.dbc.errors import ParameterError
 from espsim.dbc.paramfile import (
     above_below,
@@ -26,6 +28,7 @@ from espsim.dbc.paramfile import (
     resolve,
 )
 from espsim.hil.report.trace import Trace, TruthTrace
+from espsim.hil.scenarios.estimates import estimation_errors
 from espsim.hil.scenarios.kind import Maneuver
 from espsim.hil.scenarios.maneuvers import (  # re-exported: the kinds and their parameters
     MANEUVERS,
@@ -117,8 +120,18 @@ class Scenario:
         return driver
 
     def evaluate(self, trace: Trace, truth: TruthTrace | None, vehicle: Vehicle) -> dict[str, Any]:
-        """Metrics and verdict from the recorded CAN signals (and the plant's truth if needed)."""
-        return self.kind.evaluate(self, trace, truth, vehicle)
+        """Metrics and verdict from the recorded CAN signals (and the plant's truth if needed),
+        and, when both are there, how far the ECU's reported estimates were from the truth."""
+        result = self.kind.evaluate(self, trace, truth, vehicle)
+        esp_t, esp_speed = trace.signal("ESP_Status", "ESP_VehicleSpeed")
+        if truth is None or esp_t.size == 0:
+            return result
+        _, esp_beta = trace.signal("ESP_Status", "ESP_SideSlipAngle")
+        speed = np.hypot(truth.array("vx"), truth.array("vy"))
+        errors = estimation_errors(
+            truth.array("t"), speed, truth.array("beta"), esp_t - trace.start, esp_speed, esp_beta
+        )
+        return {**result, **errors}
 
 
 def on_road(

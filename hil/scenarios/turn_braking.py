@@ -3,12 +3,16 @@ steering wheel held where it was. Plant-side: metrics, no verdict."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
+import numpy as np
+
 from espsim.dbc.paramfile import between, non_negative, param, positive
+from espsim.dbc.units import KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
-from espsim.hil.scenarios import evaluation
+from espsim.hil.scenarios.evaluation import value_at
 from espsim.hil.scenarios.kind import Maneuver, entry_speed_mps, ramp, road_mu
 from espsim.plant.driver import CircleFollower, DriverInput, HeldAfter, SpeedHold
 from espsim.plant.vehicle import Vehicle
@@ -48,6 +52,52 @@ def _driver(s: Scenario, v: Vehicle) -> DriverInput:
     )
 
 
+def braking_in_turn(
+    t: np.ndarray,
+    vx: np.ndarray,
+    vy: np.ndarray,
+    r: np.ndarray,
+    psi: np.ndarray,
+    beta: np.ndarray,
+    imu_t: np.ndarray,
+    yaw_rate_deg_s: np.ndarray,
+    ay: np.ndarray,
+    brake_start_s: float,
+    after_s: float = 1.0,
+    window_s: float = 0.2,
+) -> dict[str, Any]:
+    """ISO 7975 braking in a turn: the steady state before the brake (yaw rate and ay from the
+    IMU averaged over ``window_s``; speed and the path's radius, speed over the rate of the
+    course angle ψ + β, from the truth) against the car
+    ``after_s`` later: yaw-rate and ay ratios, mean deceleration, and the heading deviation
+    ψ(t0 + Δt) − ψ(t0) − r(t0)·Δt (positive: the car turned in more than it was turning)."""
+    t0, t1 = brake_start_s, brake_start_s + after_s
+    if t[-1] < t1:
+        return {"reason": f"the run ended before {t1:g} s"}
+    before = (imu_t >= t0 - window_s) & (imu_t < t0)
+    r0 = float(yaw_rate_deg_s[before].mean())
+    ay0 = float(ay[before].mean())
+    r1 = value_at(imu_t, yaw_rate_deg_s, t1)
+    ay1 = value_at(imu_t, ay, t1)
+    speed = np.hypot(vx, vy)
+    v0, v1 = value_at(t, speed, t0), value_at(t, speed, t1)
+    psi0, psi1 = value_at(t, psi, t0), value_at(t, psi, t1)
+    course = psi + beta
+    course_rate = (value_at(t, course, t0) - value_at(t, course, t0 - window_s)) / window_s
+    after = t >= t0
+    return {
+        "speed_at_brake_kph": v0 * KPH_PER_MPS,
+        "yaw_rate_before_deg_s": r0,
+        "lat_accel_before_mps2": ay0,
+        "radius_before_m": v0 / abs(course_rate) if course_rate else None,
+        "mean_deceleration_mps2": (v0 - v1) / after_s,
+        "yaw_rate_ratio": r1 / r0 if r0 else None,
+        "lat_accel_ratio": ay1 / ay0 if ay0 else None,
+        "heading_deviation_deg": math.degrees(psi1 - psi0) - r0 * after_s,
+        "max_side_slip_after_deg": float(np.degrees(np.abs(beta[after]).max())),
+    }
+
+
 def _evaluate(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle) -> dict[str, Any]:
     if truth is None:
         return {"verdict": None, "reason": "needs the plant's speed and heading"}
@@ -55,7 +105,7 @@ def _evaluate(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle) -
     imu_t, yaw = trace.signal("IMU_YawRateAccel", "IMU_YawRate")
     _, ay = trace.signal("IMU_YawRateAccel", "IMU_LatAccel")
     t, vx, vy, r, psi, beta = (truth.array(k) for k in ("t", "vx", "vy", "r", "psi", "beta"))
-    result = evaluation.braking_in_turn(
+    result = braking_in_turn(
         t,
         vx,
         vy,

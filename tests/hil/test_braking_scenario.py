@@ -163,3 +163,23 @@ def test_driver_braking_is_no_master_cylinder_fault(scenario: str) -> None:
     report = metrics(cfg, run_lockstep(cfg))
     codes = [d["code"] for d in report["ecu"]["dtcs"]]  # type: ignore[index]
     assert "C0131" not in codes
+
+
+def test_every_run_reports_how_far_the_ecu_estimates_were_from_the_truth() -> None:
+    """side_slip_error_rms_deg / _max_deg and speed_error_max_mps, from ESP_Status against
+    the plant's truth; a split-μ spin shows the speed estimate that integrates ax (issue 14)."""
+    steady = _run("straight-braking", 0.3)
+    assert 0.0 <= steady["speed_error_max_mps"] < 0.5  # type: ignore[operator]
+    setup = resolve("split-mu-braking", "sedan")
+    cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, bus="inproc")
+    result = run_lockstep(cfg)
+    m = metrics(cfg, result)["metrics"]
+    t_esp, speed_kph = result.trace.signal("ESP_Status", "ESP_VehicleSpeed")
+    t = result.truth.array("t")
+    true = np.hypot(result.truth.array("vx"), result.truth.array("vy"))
+    at = t_esp - result.trace.start
+    inside = (at >= t[0]) & (at <= t[-1])  # where the truth was recorded
+    errors = np.abs(speed_kph[inside] / KPH_PER_MPS - np.interp(at[inside], t, true))
+    assert m["speed_error_max_mps"] == pytest.approx(errors.max())
+    assert m["speed_error_max_mps"] > 5.0  # today's estimate loses the spinning car
+    assert m["side_slip_error_max_deg"] >= m["side_slip_error_rms_deg"] > 0.0

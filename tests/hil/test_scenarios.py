@@ -155,7 +155,10 @@ def test_other_cut_short_scenarios_say_why() -> None:
     assert report["verdict"] == "invalid"
     assert "did not pass the last lane" in report["metrics"]["reason"]
     step = RunConfig(load_scenario("step-steer"), SEDAN, SEDAN_CAL, duration_s=0.5)
-    assert metrics(step, run_lockstep(step))["metrics"] == {"reason": "no steering step"}
+    own = {  # the step steer's own metrics (the estimate errors come with every run)
+        k: v for k, v in metrics(step, run_lockstep(step))["metrics"].items() if "_error_" not in k
+    }
+    assert own == {"reason": "no steering step"}
 
 
 def test_series_runs_know_a_so_the_displacement_is_required_from_5_a() -> None:

@@ -21,8 +21,9 @@ are max(measured master-cylinder pressure, its own) instead of the HCU taking ma
 pressure, request)). Then the magic-formula tires of the packaged vehicles (sedan and article:
 MF 5.2 from their .tir files with slip relaxation and the sliding-direction correction, the
 sedan's Cf, Cr and calibration from its tire file; the wheels start at their free-rolling
-slip): every run's log, true states and metrics changed. A change that moves a frame by one
-bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
+slip): every run's log, true states and metrics changed. Then the estimate errors in every
+run's metrics (issue 14 §2): the metrics digests moved, logs and true states did not. A change
+that moves a frame by one bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
 """
