@@ -17,6 +17,7 @@ from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios import evaluation, launch
 from espsim.hil.scenarios.kind import Maneuver, entry_speed_mps, road_mu
+from espsim.hil.scenarios.ramp_and_hold import RAMP_AND_HOLD
 from espsim.hil.scenarios.turn_braking import BRAKING_IN_TURN
 from espsim.plant.driver import (
     DriverInput,
@@ -346,6 +347,7 @@ MANEUVERS: dict[str, Maneuver] = {
         "full throttle from standstill: driven-wheel slip, acceleration, yaw",
     ),
     "braking-in-turn": BRAKING_IN_TURN,
+    "ramp-and-hold": RAMP_AND_HOLD,
 }
 
 

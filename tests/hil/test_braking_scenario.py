@@ -183,3 +183,23 @@ def test_every_run_reports_how_far_the_ecu_estimates_were_from_the_truth() -> No
     assert m["speed_error_max_mps"] == pytest.approx(errors.max())
     assert m["speed_error_max_mps"] > 5.0  # today's estimate loses the spinning car
     assert m["side_slip_error_max_deg"] >= m["side_slip_error_rms_deg"] > 0.0
+
+
+def test_ramp_and_hold_judges_the_esp_at_the_limit() -> None:
+    """Article car, μ 0.35, 90° held: metrics from truth and CAN; the verdict needs |β| ≤ 3°
+    and no yaw moment pinned at its largest while the yaw rate is on target."""
+    reports = {}
+    for esp in (True, False):
+        setup = resolve("ramp-and-hold", "article")
+        cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, esp=esp, bus="inproc")
+        result = run_lockstep(cfg)
+        reports[esp] = metrics(cfg, result)
+        m = reports[esp]["metrics"]
+        beta = np.degrees(np.abs(result.truth.array("beta")[result.truth.array("t") >= 1.0]))
+        assert m["max_side_slip_deg"] == pytest.approx(beta.max())
+        y = result.truth.array("y")
+        assert m["lateral_displacement_m"] == pytest.approx(abs(y[-1] - y[0]))
+        ok = m["max_side_slip_deg"] <= 3.0 and m["yaw_moment_pinned_s"] == 0.0
+        assert reports[esp]["verdict"] == ("pass" if ok else "fail")
+    assert reports[False]["metrics"]["largest_yaw_moment_nm"] == 0.0  # the ESP off: no moment
+    assert reports[True]["metrics"]["largest_yaw_moment_nm"] > 0.0
