@@ -38,6 +38,7 @@ COMPILED = [
     "dbc/transmit.py",
     "dbc/units.py",
     # the ECU: every 10 ms cycle and every received frame
+    "ecu/abs.py",
     "ecu/allocation.py",
     "ecu/control.py",
     "ecu/diagnostics.py",

@@ -6,7 +6,7 @@ was tuned for, so a deliberate mismatch with the simulated car is one file away.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -127,6 +127,29 @@ class Diagnostics:
 
 
 @dataclass(frozen=True)
+class AntiLock:
+    """ABS (ecu/abs.py): Bosch-style build/hold/dump per wheel; an optional ``[abs]`` section
+    (the defaults are the sedan's tuning). Wheel accelerations are circumferential, m/s²."""
+
+    decel_threshold_mps2: float = param(positive, "m/s²", "−a: hold, then dump, below −a", 25.0)
+    accel_threshold_mps2: float = param(positive, "m/s²", "+a: wheel re-accelerated", 4.0)
+    strong_accel_threshold_mps2: float = param(positive, "m/s²", "+A: fast reapply", 40.0)
+    slip_threshold: float = param(between(0.0, 1.0), "-", "λ1: dump in hold beyond it", 0.1)
+    entry_slip: float = param(between(0.0, 1.0), "-", "no control below this slip", 0.02)
+    dump_rate_bar_per_s: float = param(positive, "bar/s", "target fall while dumping", 600.0)
+    fast_build_rate_bar_per_s: float = param(positive, "bar/s", "reapply above +A", 300.0)
+    slow_build_rate_bar_per_s: float = param(positive, "bar/s", "pulsed reapply", 40.0)
+    release_after_s: float = param(positive, "s", "at the driver's pressure this long", 0.2)
+    min_speed_mps: float = param(non_negative, "m/s", "no control below this speed", 0.5)
+    yaw_initial_difference_bar: float = param(
+        non_negative, "bar", "front pressure difference allowed at the first dump", 8.0
+    )
+    yaw_difference_rate_bar_per_s: float = param(
+        non_negative, "bar/s", "growth of the allowed front difference (split μ)", 1.0
+    )
+
+
+@dataclass(frozen=True)
 class Calibration:
     name: str
     vehicle: NominalVehicle
@@ -135,6 +158,8 @@ class Calibration:
     controller: Controller
     allocation: Allocation
     diagnostics: Diagnostics
+    abs: AntiLock = field(default_factory=AntiLock)
+    """Optional ``[abs]`` section."""
 
 
 def available_calibrations() -> list[str]:
