@@ -15,7 +15,8 @@ Per channel (FL, FR and one rear channel), with the wheel's circumferential acce
 4. hold after the dump: ``a > +A`` → fast build; once the wheel re-accelerated beyond
    ``+a`` and falls back below it → slow build; ``a < −a_thr`` again → dump.
 5. fast build (``fast_build_rate``) while ``a > +A``, then back to 4.
-6. slow (pulsed) build (``slow_build_rate``) until ``a < −a_thr`` or ``λ > λ1`` → dump
+6. slow (pulsed) build (``slow_build_rate``, in proportion to speed below
+   ``slow_build_full_speed_mps``) until ``a < −a_thr`` or ``λ > λ1`` → dump
    (no hold: the pressure that locks the wheel is known now); at the driver's pressure for
    ``release_after_s`` → released: the wheel no longer needs control.
 
@@ -124,8 +125,9 @@ class WheelChannel:
                 self.target = max(0.0, min(self.target, pressure) - cal.dump_rate_bar_per_s * dt)
         elif phase == FAST_BUILD:
             self.target = max(self.target, pressure) + cal.fast_build_rate_bar_per_s * dt
-        elif phase == SLOW_BUILD:
-            self.target += cal.slow_build_rate_bar_per_s * dt
+        elif phase == SLOW_BUILD:  # slower at low speed, where an overshoot locks in a cycle
+            scale = min(1.0, reference / cal.slow_build_full_speed_mps)
+            self.target += cal.slow_build_rate_bar_per_s * scale * dt
         if phase != RELEASED and self.target >= master - AT_DRIVER_BAR:
             self.target = master
             self.at_driver_s += dt

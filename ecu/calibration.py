@@ -139,6 +139,9 @@ class AntiLock:
     dump_rate_bar_per_s: float = param(positive, "bar/s", "target fall while dumping", 600.0)
     fast_build_rate_bar_per_s: float = param(positive, "bar/s", "reapply above +A", 300.0)
     slow_build_rate_bar_per_s: float = param(positive, "bar/s", "pulsed reapply", 40.0)
+    slow_build_full_speed_mps: float = param(
+        positive, "m/s", "below it the slow build rate falls in proportion to speed", 5.0
+    )
     release_after_s: float = param(positive, "s", "at the driver's pressure this long", 0.2)
     min_speed_mps: float = param(non_negative, "m/s", "no control below this speed", 0.5)
     yaw_initial_difference_bar: float = param(

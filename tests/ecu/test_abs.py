@@ -92,13 +92,7 @@ def ideal_distance(mu: float, speed_kph: float) -> float:
     return (speed_kph / 3.6) ** 2 / (2.0 * peak * GRAVITY)
 
 
-MISSED_SLIP_MU_03 = pytest.mark.xfail(
-    strict=True,
-    reason="missed (issue 14 §4): on μ 0.3 a wheel is beyond 30 % slip for 0.19 s (limit 0.15 s)",
-)
-
-
-@pytest.mark.parametrize("mu", [0.9, 0.5, pytest.param(0.3, marks=MISSED_SLIP_MU_03)])
+@pytest.mark.parametrize("mu", [0.9, 0.5, 0.3])
 def test_straight_braking_stops_near_the_friction_peak(mu: float) -> None:
     with_abs, without = stop(mu, 100.0, True), stop(mu, 100.0, False)
     limit = 1.15 * ideal_distance(mu, 100.0)
@@ -110,7 +104,7 @@ def test_straight_braking_stops_near_the_friction_peak(mu: float) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="missed (issue 14 §4): heading 9.4° but 110 m against 74.5 m with ABS off (which spins)",
+    reason="missed (issue 14 §4): heading 9.5° but 111 m against 74.5 m with ABS off (which spins)",
 )
 def test_split_mu_keeps_the_heading_and_stops_shorter() -> None:
     with_abs = stop(0.9, 80.0, True, (0.9, 0.2))
