@@ -11,9 +11,10 @@ Per channel (FL, FR and one rear channel), with the wheel's circumferential acce
 1. released (the driver's pressure passes): ``a < −a_thr`` with ``λ > entry_slip`` → hold;
    ``λ > λ1`` alone → dump.
 2. hold: ``λ > λ1`` → dump; the wheel recovers by itself (``a > +a``) → slow build.
-3. dump (outlet open, the target falls at ``dump_rate``) until ``a > −a_thr`` → hold.
+3. dump (outlet open, the target falls at ``dump_rate``) until ``a > −a_thr`` → hold; it
+   goes on while the wheel is still deep (``λ > λ1`` and ``a < +a``).
 4. hold after the dump: ``a > +A`` → fast build; once the wheel re-accelerated beyond
-   ``+a`` and falls back below it → slow build; ``a < −a_thr`` again → dump.
+   ``+a`` and falls back below it → slow build; ``a < −a_thr``, or deep again → dump.
 5. fast build (``fast_build_rate``) while ``a > +A``, then back to 4.
 6. slow (pulsed) build (``slow_build_rate``, in proportion to speed below
    ``slow_build_full_speed_mps``) until ``a < −a_thr`` or ``λ > λ1`` → dump
