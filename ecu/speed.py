@@ -1,6 +1,8 @@
 """Vehicle speed from the four wheel speeds and the longitudinal acceleration.
 
-Each wheel speed is moved to the CG (yaw rate × half track; front wheels by cos δ). Wheels with
+Each wheel speed is moved to the CG (:func:`wheel_speeds_at_cg`: a front wheel rolls along its
+heading, so its speed projected onto the body x axis is v_wheel·cos δ; then yaw rate × half
+track). Wheels with
 brake pressure are left out, and the median of the others resists one spinning wheel. With every
 wheel braked the estimate follows the integrated longitudinal acceleration, never dropping below
 the fastest wheel. A complementary filter blends the wheel speed with the integrated acceleration.
@@ -13,6 +15,29 @@ import statistics
 
 BRAKED_BAR = 2.0
 """bar: a wheel with more pressure than this is considered braked."""
+
+
+def wheel_speeds_at_cg(
+    wheel_mps: tuple[float | None, float | None, float | None, float | None],
+    yaw_rate: float,
+    delta: float,
+    half_track_m: float,
+) -> list[float | None]:
+    """Each wheel's speed moved to the CG along the body x axis, m/s (None stays None).
+
+    Front wheels (FL, FR) are projected by cos δ (δ: road-wheel angle, rad); every wheel then
+    gets r·y added (y = +half track on the left, ISO 8855: v_cg = v_wheel,x + r·y).
+    """
+    r_t = yaw_rate * half_track_m
+    cos_d = math.cos(delta)
+    out: list[float | None] = []
+    for i, v in enumerate(wheel_mps):
+        if v is None:
+            out.append(None)
+            continue
+        along_x = v * cos_d if i < 2 else v
+        out.append(along_x + (r_t if i % 2 == 0 else -r_t))
+    return out
 
 
 class SpeedEstimator:
@@ -35,16 +60,13 @@ class SpeedEstimator:
         if wheel_mps is None:
             self.vx = predicted
             return self.vx
-        r = yaw_rate or 0.0
-        t = self.half_track
-        cos_d = max(math.cos(delta), 0.5)
-        offsets = (r * t, -r * t, r * t, -r * t)  # v_cg = v_wheel + r·y  (left y = +t)
         at_cg = []
         free = []
-        for i, v in enumerate(wheel_mps):
-            if v is None:
+        for i, corrected in enumerate(
+            wheel_speeds_at_cg(wheel_mps, yaw_rate or 0.0, delta, self.half_track)
+        ):
+            if corrected is None:
                 continue
-            corrected = (v / cos_d if i < 2 else v) + offsets[i]
             at_cg.append(corrected)
             if pressures is None or pressures[i] < BRAKED_BAR:
                 free.append(corrected)

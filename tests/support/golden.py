@@ -21,7 +21,11 @@ are max(measured master-cylinder pressure, its own) instead of the HCU taking ma
 pressure, request)). Then the magic-formula tires of the packaged vehicles (sedan and article:
 MF 5.2 from their .tir files with slip relaxation and the sliding-direction correction, the
 sedan's Cf, Cr and calibration from its tire file; the wheels start at their free-rolling
-slip): every run's log, true states and metrics changed. A change that moves a frame by one
+slip): every run's log, true states and metrics changed. Then the front wheel-speed projection
+(issue 14: v_wheel·cos δ instead of v_wheel / cos δ in ``ecu/speed.py``): the ESP-off sine
+with dwell changed its log only (the ECU's speed signal), the three steered ESP-on runs (sedan
+sine with dwell, article lane change and step steer) changed log, states and metrics; split-μ
+braking (straight ahead) did not move. A change that moves a frame by one
 bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
