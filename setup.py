@@ -48,6 +48,7 @@ COMPILED = [
     "ecu/model.py",
     "ecu/node.py",
     "ecu/reference.py",
+    "ecu/reference_speed.py",
     "ecu/speed.py",
     # the plant: every 1 ms step
     "plant/driver.py",

@@ -1,0 +1,143 @@
+"""Vehicle reference speed through hard braking: the fastest plausible wheel plus bounded
+integration of the accelerometer. Pure; one call per ECU cycle.
+
+Rules (issue 14 §2; limit.md "the vehicle reference speed comes from the wheels between dumps
+plus ax integration"):
+
+- Every wheel speed is moved to the CG along the body x axis
+  (:func:`espsim.ecu.speed.wheel_speeds_at_cg`).
+- Prediction: v + a·dt. While at least one wheel still rolls (within ``LOCKED_RATIO`` of the
+  estimate) a = ax clipped to ±``MAX_DECEL``; with every wheel locked the tires slide and their
+  force opposes the velocity, so the speed falls at the magnitude of the horizontal specific
+  force, a = −min(hypot(ax, ay), ``MAX_DECEL``) (also right for a spinning car, where ax alone
+  turns positive). The estimate never goes below 0.
+- No wheel braked (pressure ≤ ``speed.BRAKED_BAR``): the median of the wheels, blended into
+  the prediction (as :class:`~espsim.ecu.speed.SpeedEstimator`).
+- Any wheel braked now or in the last ``RELEASED_S`` (a wheel just dumped to 0 bar is still
+  spinning up): a braked wheel runs slower than the car, and wheels spin back up to it after
+  a pressure dump, so the fastest plausible wheel lifts the prediction, but by at most
+  ``CATCH_UP`` m/s² (a wheel spinning up overshoots the car's speed for a few tens of ms);
+  plausible = not more than ``JUMP_MPS`` above the last estimate (a sensor spike or a driven
+  wheel spinning is not followed), and a wheel changing speed by more than ``WHEEL_ACCEL`` in
+  one cycle is spinning up or locking, not rolling with the car. Wheels never pull the
+  estimate down while braking (they all run below the car): an ax that reads too little
+  deceleration drifts it up until the brakes are released; one that reads too much is caught
+  by the wheels at ``CATCH_UP``.
+- Standstill: every wheel reads below ``STILL_WHEEL`` and the filtered |a| is below
+  ``STILL_ACCEL`` for ``STILL_S``: the estimate is 0, and stays 0 while every wheel stays
+  below ``STILL_WHEEL`` (locked wheels sliding read 0 too, but decelerate the car).
+
+Units: m/s, m/s², s, rad, bar.
+"""
+
+from __future__ import annotations
+
+import math
+
+from espsim.dbc.units import GRAVITY
+from espsim.ecu.speed import BRAKED_BAR, wheel_speeds_at_cg
+
+MAX_DECEL = 1.2 * GRAVITY
+"""m/s²: the largest plausible deceleration (and acceleration) magnitude integrated."""
+LOCKED_RATIO = 0.5
+"""a wheel slower than this share of the estimate is locked (does not roll)."""
+JUMP_MPS = 0.5
+"""m/s: a wheel more than this above the last estimate is not plausible for one cycle."""
+STILL_ACCEL = 0.4
+"""m/s²: below this filtered |a|, with every wheel at 0, the car stands."""
+STILL_WHEEL = 0.1
+"""m/s: a wheel slower than this reads as standing (0.36 km/h; the sensor's floor is 0.1 km/h)."""
+STILL_S = 0.3
+"""s: how long both must hold before the estimate is set to 0."""
+CATCH_UP = 1.0
+"""m/s²: how fast the fastest wheel may lift the estimate above the prediction while braking."""
+WHEEL_ACCEL = 0.5 * GRAVITY
+"""m/s²: a wheel changing speed faster than this is spinning up or locking, not rolling with
+the car, and does not lift the estimate."""
+RELEASED_S = 0.5
+"""s: how long after the last braked wheel the wheels are trusted as rolling freely."""
+ACCEL_FILTER_S = 0.1
+"""s: time constant of the |a| low-pass used by the standstill test."""
+
+
+class ReferenceSpeed:
+    """The vehicle's reference speed, m/s (body x at the CG); None until wheels were seen."""
+
+    def __init__(self, track_width_m: float, blend: float = 0.3) -> None:
+        self.half_track = track_width_m / 2.0
+        self.blend = blend
+        self.vx: float | None = None
+        self._accel = 0.0
+        self._still_s = 0.0
+        self._released_s = RELEASED_S
+        self._wheels: list[float] = []
+        """the wheel speeds at the CG of the last cycle, m/s"""
+
+    def step(
+        self,
+        dt: float,
+        wheel_mps: tuple[float | None, float | None, float | None, float | None] | None,
+        pressures_bar: tuple[float, float, float, float] | None,
+        yaw_rate: float | None,
+        ax: float | None,
+        ay: float | None,
+        delta: float,
+    ) -> float | None:
+        """One cycle of ``dt`` s: the speed estimate, m/s."""
+        a_x = ax or 0.0
+        a_mag = math.hypot(a_x, ay or 0.0)
+        self._accel += (a_mag - self._accel) * min(1.0, dt / ACCEL_FILTER_S)
+        at_cg: list[float] = []
+        free: list[float] = []
+        if wheel_mps is not None:
+            corrected = wheel_speeds_at_cg(wheel_mps, yaw_rate or 0.0, delta, self.half_track)
+            for i, v in enumerate(corrected):
+                if v is None:
+                    continue
+                at_cg.append(v)
+                if pressures_bar is None or pressures_bar[i] < BRAKED_BAR:
+                    free.append(v)
+        previous_wheels = self._wheels
+        self._wheels = at_cg
+        last = self.vx
+        if last is None:
+            if at_cg:
+                self.vx = max(0.0, max(at_cg))
+            return self.vx
+        rolling = any(v > LOCKED_RATIO * last for v in at_cg)
+        accel = min(MAX_DECEL, max(-MAX_DECEL, a_x)) if rolling else -min(a_mag, MAX_DECEL)
+        predicted = max(0.0, last + accel * dt)
+        v_new = predicted
+        self._released_s = self._released_s + dt if len(free) == len(at_cg) else 0.0
+        if not at_cg:
+            pass
+        elif self._released_s >= RELEASED_S:
+            measured = sorted(free)[len(free) // 2] if len(free) % 2 else _median_even(free)
+            v_new = predicted + self.blend * (measured - predicted)
+        else:
+            previous = previous_wheels
+            plausible = [
+                v
+                for i, v in enumerate(at_cg)
+                if v <= last + JUMP_MPS
+                and (i >= len(previous) or abs(v - previous[i]) <= WHEEL_ACCEL * dt)
+            ]
+            fastest = max(plausible) if plausible else predicted
+            v_new = max(predicted, min(fastest, predicted + CATCH_UP * dt))
+        if wheel_mps is not None and all(v is not None and v < STILL_WHEEL for v in wheel_mps):
+            if self._accel < STILL_ACCEL or self._still_s >= STILL_S:  # once still, latched
+                self._still_s += dt
+            else:
+                self._still_s = 0.0
+        else:
+            self._still_s = 0.0
+        if self._still_s >= STILL_S:
+            v_new = 0.0
+        self.vx = max(0.0, v_new)
+        return self.vx
+
+
+def _median_even(values: list[float]) -> float:
+    ordered = sorted(values)
+    mid = len(ordered) // 2
+    return 0.5 * (ordered[mid - 1] + ordered[mid])
