@@ -49,6 +49,7 @@ COMPILED = [
     "ecu/node.py",
     "ecu/reference.py",
     "ecu/reference_speed.py",
+    "ecu/side_slip.py",
     "ecu/speed.py",
     # the plant: every 1 ms step
     "plant/driver.py",

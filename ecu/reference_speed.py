@@ -7,7 +7,8 @@ plus ax integration"):
 - Every wheel speed is moved to the CG along the body x axis
   (:func:`espsim.ecu.speed.wheel_speeds_at_cg`).
 - Prediction: v + a·dt. While at least one wheel still rolls (within ``LOCKED_RATIO`` of the
-  estimate) a = ax clipped to ±``MAX_DECEL``; with every wheel locked the tires slide and their
+  estimate) a = ax + r·vy (vy from the side-slip estimate, 0 if not given) clipped to
+  ±``MAX_DECEL``; with every wheel locked the tires slide and their
   force opposes the velocity, so the speed falls at the magnitude of the horizontal specific
   force, a = −min(hypot(ax, ay), ``MAX_DECEL``) (also right for a spinning car, where ax alone
   turns positive). The estimate never goes below 0.
@@ -82,8 +83,11 @@ class ReferenceSpeed:
         ax: float | None,
         ay: float | None,
         delta: float,
+        vy: float = 0.0,
     ) -> float | None:
-        """One cycle of ``dt`` s: the speed estimate, m/s."""
+        """One cycle of ``dt`` s: the speed estimate, m/s. ``vy`` (m/s, e.g. from
+        :class:`~espsim.ecu.side_slip.SideSlipEstimator`) adds the r·vy term of v̇x = ax + r·vy,
+        which matters in a skid (r·vy of 8 m/s² in a spinning sedan)."""
         a_x = ax or 0.0
         a_mag = math.hypot(a_x, ay or 0.0)
         self._accel += (a_mag - self._accel) * min(1.0, dt / ACCEL_FILTER_S)
@@ -105,7 +109,10 @@ class ReferenceSpeed:
                 self.vx = max(0.0, max(at_cg))
             return self.vx
         rolling = any(v > LOCKED_RATIO * last for v in at_cg)
-        accel = min(MAX_DECEL, max(-MAX_DECEL, a_x)) if rolling else -min(a_mag, MAX_DECEL)
+        if rolling:
+            accel = min(MAX_DECEL, max(-MAX_DECEL, a_x + (yaw_rate or 0.0) * vy))
+        else:
+            accel = -min(a_mag, MAX_DECEL)
         predicted = max(0.0, last + accel * dt)
         v_new = predicted
         self._released_s = self._released_s + dt if len(free) == len(at_cg) else 0.0
