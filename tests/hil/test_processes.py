@@ -297,8 +297,8 @@ def test_lockstep_and_real_time_agree(tmp_path: Path, esp: str) -> None:
     reason="issue 14: on the Magic Formula sedan the ESP enters at turn-in on a yaw-rate error "
     "just over its 4 °/s threshold (the reference has no lag), 70 ms after the begin of steer in "
     "lockstep but 190 ms in real time, where the inputs arrive a few ms later; the bang-bang "
-    "moment then moves the car 2.63 m sideways against 2.17 m (seed 5; without the ESP the modes "
-    "agree to 3 mm)",
+    "moment then moves the car 2.6–2.7 m sideways against 2.17 m (seed 5; without the ESP the "
+    "modes agree to 3 mm)",
 )
 def test_with_the_esp_lockstep_and_real_time_move_the_car_alike(tmp_path: Path) -> None:
     a, b = _both_modes(tmp_path)
