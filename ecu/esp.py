@@ -31,7 +31,7 @@ from espsim.ecu.estimator import Estimate, make_estimator
 from espsim.ecu.gains import GainSchedule
 from espsim.ecu.model import Bicycle
 from espsim.ecu.reference import FrictionEstimate, ReferenceModel, Target, desired_yaw_rate
-from espsim.ecu.speed import SpeedEstimator
+from espsim.ecu.reference_speed import ReferenceSpeed
 
 TIME_SLACK_S = 1e-6
 STEER_LEAK_PER_S = 0.05
@@ -119,7 +119,7 @@ class EspFunction:
         self.controller = YawController(cal.controller, self.schedule)
         self.reference_model = ReferenceModel(self.model, cal.reference)
         self.friction = FrictionEstimate(cal.reference)
-        self.speed = SpeedEstimator(cal.vehicle.track_width_m)
+        self.speed = ReferenceSpeed(cal.vehicle.track_width_m)
         self.dtcs = DtcMemory(cal.diagnostics.confirm_s)
         d = cal.diagnostics
         self._yaw_check = Debounce(d.yaw_plausibility_s)
@@ -155,7 +155,16 @@ class EspFunction:
         wheels = None
         if inp.wheel_kph is not None:
             wheels = tuple(None if v is None else v / KPH_PER_MPS for v in inp.wheel_kph)
-        vx = self.speed.step(dt, wheels, inp.pressures_bar, yaw, inp.long_accel, delta)  # type: ignore[arg-type]
+        vx = self.speed.step(
+            dt,
+            wheels,  # type: ignore[arg-type]
+            inp.pressures_bar,
+            yaw,
+            inp.long_accel,
+            inp.lat_accel,
+            delta,
+            self.estimate.vy,
+        )
         speed = vx or 0.0
         self.mu = mu = self.friction.update(dt, inp.lat_accel, inp.long_accel)
 

@@ -167,7 +167,7 @@ def test_driver_braking_is_no_master_cylinder_fault(scenario: str) -> None:
 
 def test_every_run_reports_how_far_the_ecu_estimates_were_from_the_truth() -> None:
     """side_slip_error_rms_deg / _max_deg and speed_error_max_mps, from ESP_Status against
-    the plant's truth; a split-μ spin shows the speed estimate that integrates ax (issue 14)."""
+    the plant's truth; in a split-μ spin the speed estimate must hold (issue 14 §2)."""
     steady = _run("straight-braking", 0.3)
     assert 0.0 <= steady["speed_error_max_mps"] < 0.5  # type: ignore[operator]
     setup = resolve("split-mu-braking", "sedan")
@@ -181,7 +181,8 @@ def test_every_run_reports_how_far_the_ecu_estimates_were_from_the_truth() -> No
     inside = (at >= t[0]) & (at <= t[-1])  # where the truth was recorded
     errors = np.abs(speed_kph[inside] / KPH_PER_MPS - np.interp(at[inside], t, true))
     assert m["speed_error_max_mps"] == pytest.approx(errors.max())
-    assert m["speed_error_max_mps"] > 5.0  # today's estimate loses the spinning car
+    # the reference speed holds the spinning car too (issue 14 §2: 3 % or 0.5 m/s)
+    assert m["speed_error_max_mps"] < 0.5
     assert m["side_slip_error_max_deg"] >= m["side_slip_error_rms_deg"] > 0.0
 
 

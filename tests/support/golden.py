@@ -26,8 +26,10 @@ run's metrics (issue 14 §2): the metrics digests moved, logs and true states di
 front wheel-speed projection (issue 14: v_wheel·cos δ instead of v_wheel / cos δ in
 ``ecu/speed.py``): the ESP-off sine with dwell changed its log only (the ECU's speed signal),
 the three steered ESP-on runs (sedan sine with dwell, article lane change and step steer)
-changed log, states and metrics; split-μ braking (straight ahead) did not move. A change that
-moves a frame by one bit, or a state by one ulp, fails ``tests/hil/test_golden.py``.
+changed log, states and metrics; split-μ braking (straight ahead) did not move. Then the
+reference speed in the ESP function (issue 14 §2): the four ESP-on runs changed log, states and
+metrics, the ESP-off run its log only. A change that moves a frame by one bit, or a state by
+one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
 """
