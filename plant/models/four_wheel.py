@@ -2,8 +2,10 @@
 
 Per wheel: slip angle (front wheels steered by δ), longitudinal slip, load from the static
 split plus longitudinal (m·ax·h/L) and lateral (m·ay·h/t_w) transfer (summing to m·g also when a
-wheel lifts: :meth:`FourWheel.loads`), a pure-slip force in each
-direction (longitudinal: slip stiffness × load; lateral: bilinear or Magic Formula) and the
+wheel lifts: :meth:`FourWheel.loads`) and the tire forces: with ``magic-formula`` MF 5.2
+combined slip from the vehicle's ``.tir`` file with slip relaxation
+(:class:`~espsim.plant.tires.wheel.WheelTire`), otherwise a pure-slip force in each direction
+(longitudinal: slip stiffness × load; lateral: bilinear or a one-term Magic Formula) on the
 friction circle √(Fx² + Fy²) ≤ μ·Fz. The accelerations of the previous step set the load
 transfer (a 1 ms lag instead of an algebraic loop).
 
@@ -103,7 +105,7 @@ def normal_share(grade: float, bank: float) -> float:
 
 
 class FourWheel:
-    """Four wheels with a friction circle; the default model for SIL runs."""
+    """Four wheels with their tires and load transfer; the default model for SIL runs."""
 
     name = "four-wheel"
 
