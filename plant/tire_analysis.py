@@ -12,7 +12,7 @@ import math
 from typing import Any
 
 from espsim.dbc.units import GRAVITY
-from espsim.plant.tires.wheel import WheelTire
+from espsim.plant.tires.wheel import WheelTire, reference_load_n
 from espsim.plant.vehicle import Vehicle
 
 KAPPA_STEPS = 100
@@ -38,12 +38,7 @@ def wheel_tire(vehicle: Vehicle) -> WheelTire:
             f"vehicle {vehicle.name}: lateral_model = {vehicle.tires.lateral_model!r} has no "
             "tire file (tires.tir_file is read for 'magic-formula' only)"
         )
-    return WheelTire(vehicle.tire_model, reference_load_n=reference_load(vehicle))
-
-
-def reference_load(vehicle: Vehicle) -> float:
-    """The load at which the road's μ is the tires' peak friction: m·g/4, N."""
-    return vehicle.body.mass_kg * GRAVITY / 4.0
+    return WheelTire(vehicle.tire_model, reference_load_n=reference_load_n(vehicle.body.mass_kg))
 
 
 def longitudinal(tire: WheelTire, fz: float, mu: float, kappa: float) -> float:

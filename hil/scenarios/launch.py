@@ -14,6 +14,7 @@ from espsim.dbc.paramfile import above_below, between, non_negative, param, posi
 from espsim.dbc.units import KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios.evaluation import first_index
+from espsim.hil.scenarios.kind import entry_speed_mps, ramp, road_mu
 from espsim.plant.driver import DriverInput, SplitMu
 from espsim.plant.vehicle import Vehicle
 
@@ -44,18 +45,11 @@ class LaunchParams:
 def driver(s: Scenario, v: Vehicle) -> DriverInput:
     p: LaunchParams = s.params
 
-    def throttle(t: float) -> float:
-        return p.throttle_pct * min(1.0, max(0.0, (t - p.throttle_start_s) / p.throttle_ramp_s))
-
+    throttle = ramp(p.throttle_pct, p.throttle_start_s, p.throttle_ramp_s)
+    mu: Any = road_mu(s)
     if p.mu_left is not None and p.mu_right is not None:
-        mu: Any = SplitMu(p.mu_left, p.mu_right)
-    elif s.mu is not None:
-        mu_all = s.mu
-        mu = lambda t: (mu_all, mu_all, mu_all, mu_all)  # noqa: E731
-    else:
-        mu = lambda t: None  # noqa: E731
-    speed = s.initial_speed_kph / KPH_PER_MPS
-    return DriverInput(s.name, speed, s.duration_s, mu=mu, throttle_pct=throttle)
+        mu = SplitMu(p.mu_left, p.mu_right)
+    return DriverInput(s.name, entry_speed_mps(s), s.duration_s, mu=mu, throttle_pct=throttle)
 
 
 SLIP_SPEED_FLOOR_MPS = 0.5

@@ -16,7 +16,7 @@ from espsim.dbc.paramfile import above_below, between, non_negative, param, posi
 from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios import evaluation, launch
-from espsim.hil.scenarios.kind import Maneuver, entry_speed_mps, road_mu
+from espsim.hil.scenarios.kind import Maneuver, entry_speed_mps, ramp, road_mu
 from espsim.hil.scenarios.ramp_and_hold import RAMP_AND_HOLD
 from espsim.hil.scenarios.turn_braking import BRAKING_IN_TURN
 from espsim.plant.driver import (
@@ -99,10 +99,6 @@ class MuJumpParams:
     )
 
 
-_speed = entry_speed_mps
-_mu = road_mu
-
-
 def _can(trace: Trace) -> dict[str, np.ndarray]:
     """Steering, yaw rate and ay from the recorded frames, times from the first frame."""
     t0 = trace.start
@@ -116,7 +112,11 @@ def _can(trace: Trace) -> dict[str, np.ndarray]:
 def _step_driver(s: Scenario, v: Vehicle) -> DriverInput:
     p: StepSteerParams = s.params
     return DriverInput(
-        s.name, _speed(s), s.duration_s, StepSteer(p.angle_deg, p.start_s, p.rate_deg_s), mu=_mu(s)
+        s.name,
+        entry_speed_mps(s),
+        s.duration_s,
+        StepSteer(p.angle_deg, p.start_s, p.rate_deg_s),
+        mu=road_mu(s),
     )
 
 
@@ -133,7 +133,7 @@ def _sis_driver(s: Scenario, v: Vehicle) -> DriverInput:
     def steer(t: float) -> float:
         return min(p.max_deg, max(0.0, (t - p.start_s) * p.rate_deg_s))
 
-    return DriverInput(s.name, _speed(s), s.duration_s, steer, mu=_mu(s))
+    return DriverInput(s.name, entry_speed_mps(s), s.duration_s, steer, mu=road_mu(s))
 
 
 def _sis_eval(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle) -> dict[str, Any]:
@@ -148,7 +148,7 @@ def _swd_driver(s: Scenario, v: Vehicle) -> DriverInput:
     assert amplitude is not None
     sign = 1.0 if p.direction == "left" else -1.0
     profile = SineWithDwell(sign * amplitude, p.frequency_hz, p.dwell_s, p.start_s)
-    return DriverInput(s.name, _speed(s), s.duration_s, profile, mu=_mu(s))
+    return DriverInput(s.name, entry_speed_mps(s), s.duration_s, profile, mu=road_mu(s))
 
 
 def _swd_eval(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle) -> dict[str, Any]:
@@ -198,7 +198,7 @@ def lane_change_path(p: DoubleLaneChangeParams) -> Callable[[float], float]:
 def _lane_change_driver(s: Scenario, v: Vehicle) -> DriverInput:
     p: DoubleLaneChangeParams = s.params
     follower = PathFollower(lane_change_path(p), v.wheelbase_m, v.body.steering_ratio, p.preview_s)
-    return DriverInput(s.name, _speed(s), s.duration_s, mu=_mu(s), follower=follower)
+    return DriverInput(s.name, entry_speed_mps(s), s.duration_s, mu=road_mu(s), follower=follower)
 
 
 def _lane_change_eval(
@@ -221,11 +221,9 @@ def _lane_change_eval(
 def _split_driver(s: Scenario, v: Vehicle) -> DriverInput:
     p: SplitMuParams = s.params
 
-    def brake(t: float) -> float:
-        return p.brake_bar * min(1.0, max(0.0, (t - p.brake_start_s) / p.brake_ramp_s))
-
+    brake = ramp(p.brake_bar, p.brake_start_s, p.brake_ramp_s)
     return DriverInput(
-        s.name, _speed(s), s.duration_s, brake_bar=brake, mu=SplitMu(p.mu_left, p.mu_right)
+        s.name, entry_speed_mps(s), s.duration_s, brake_bar=brake, mu=SplitMu(p.mu_left, p.mu_right)
     )
 
 
@@ -249,10 +247,8 @@ def _split_eval(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle)
 def _braking_driver(s: Scenario, v: Vehicle) -> DriverInput:
     p: StraightBrakingParams = s.params
 
-    def brake(t: float) -> float:
-        return p.brake_bar * min(1.0, max(0.0, (t - p.brake_start_s) / p.brake_ramp_s))
-
-    return DriverInput(s.name, _speed(s), s.duration_s, brake_bar=brake, mu=_mu(s))
+    brake = ramp(p.brake_bar, p.brake_start_s, p.brake_ramp_s)
+    return DriverInput(s.name, entry_speed_mps(s), s.duration_s, brake_bar=brake, mu=road_mu(s))
 
 
 def _braking_eval(
@@ -282,7 +278,7 @@ def _mu_jump_driver(s: Scenario, v: Vehicle) -> DriverInput:
     p: MuJumpParams = s.params
     steering = StepSteer(p.steering_wheel_deg, p.steer_start_s, p.steer_rate_deg_s)
     friction = MuChange(p.mu_before, p.mu_after, p.at_s)
-    return DriverInput(s.name, _speed(s), s.duration_s, steering, mu=friction)
+    return DriverInput(s.name, entry_speed_mps(s), s.duration_s, steering, mu=friction)
 
 
 def _mu_jump_eval(

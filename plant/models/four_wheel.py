@@ -34,7 +34,7 @@ from typing import NamedTuple
 from espsim.dbc.units import GRAVITY
 from espsim.plant.models.state import Inputs, VehicleState, Wheels
 from espsim.plant.models.tires import bilinear_lateral, pacejka_lateral
-from espsim.plant.tires.wheel import WheelTire
+from espsim.plant.tires.wheel import WheelTire, reference_load_n
 from espsim.plant.vehicle import Vehicle
 
 V_EPS = 0.5
@@ -148,14 +148,12 @@ class FourWheel:
         if self.magic:
             if vehicle.tire_model is None:
                 raise ValueError(f"{vehicle.name}: magic-formula needs the tire of tires.tir_file")
-            ref = m * GRAVITY / 4.0  # the road's μ is the peak at the mean static load
+            ref = reference_load_n(m)  # the road's μ is the peak at the mean static load
             left = WheelTire(vehicle.tire_model, False, ref)
             right = WheelTire(vehicle.tire_model, True, ref)
             self.wheel_tires = [left, right, left, right]
         self.sigma_kappa = tires.relaxation_length_longitudinal_m
         self.sigma_alpha = tires.relaxation_length_lateral_m
-        self.relaxed_slip: tuple[float, ...] = ()
-        """The lagged slips of the last pass (κ' ×4, tan α' ×4), for the next state."""
 
     def initial_state(self, speed_mps: float) -> VehicleState:
         """Driving straight at ``speed_mps`` on the default road, each wheel rolling freely:
@@ -226,10 +224,11 @@ class FourWheel:
 
     def _wheel_pass(
         self, s: VehicleState, u: Inputs, dt: float, rows: list[_WheelRow] | None = None
-    ) -> tuple[float, float, float, list[float], bool]:
+    ) -> tuple[float, float, float, list[float], tuple[float, ...]]:
         """One pass over the wheels: tire forces, their sum on the body and the spin after
-        ``dt``. Returns (Fx, Fy, Mz on the body, new wheel speeds, any brake applied); with
-        ``rows``, appends each wheel's (fz, fx, fy, alpha, kappa, mu).
+        ``dt``. Returns (Fx, Fy, Mz on the body, new wheel speeds, the magic-formula tires'
+        lagged slips for the next state: κ' ×4 then tan α' ×4, empty for the other curves);
+        with ``rows``, appends each wheel's (fz, fx, fy, alpha, kappa, mu).
         """
         vx, vy, r = s.vx, s.vy, s.r
         delta = u.steer_rad
@@ -252,7 +251,6 @@ class FourWheel:
         relaxed = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         fx_body = fy_body = mz = 0.0
         omega_new = [0.0, 0.0, 0.0, 0.0]
-        braking = False
         for i, (xi, yi) in enumerate(self.positions):
             # -- tire forces --
             vxi = vx - r * yi
@@ -311,7 +309,6 @@ class FourWheel:
             fy_body += by
             mz += xi * by - yi * bx
             brake = torque_per_bar[i] * brake_bar[i]
-            braking = braking or brake > 0.0
             # J ω̇ = T_drive − Fx·R ∓ T_brake ; ∂(ω̇)/∂ω = −R² (dFx/dκ) / (J·vden)
             net = drive[i] - fx * radius
             w0 = omega[i]
@@ -326,14 +323,12 @@ class FourWheel:
             if brake > 0.0 and w * w0 < 0.0:
                 w = 0.0  # the brake stops the wheel; it never reverses it
             omega_new[i] = w
-        if magic:
-            self.relaxed_slip = tuple(relaxed)
-        return fx_body, fy_body, mz, omega_new, braking
+        return fx_body, fy_body, mz, omega_new, tuple(relaxed) if magic else ()
 
     # -- integration -----------------------------------------------------------------------
     def step(self, s: VehicleState, u: Inputs, dt: float) -> VehicleState:
         """Advance by ``dt`` seconds (semi-implicit Euler; wheels linearly implicit)."""
-        fx_body, fy_body, mz, omega_new, _ = self._wheel_pass(s, u, dt)
+        fx_body, fy_body, mz, omega_new, tire_slip = self._wheel_pass(s, u, dt)
         vx, vy, r = s.vx, s.vy, s.r
         resist = 0.0
         if vx > V_ROLL:  # (bit for bit the forward-only model's resistance above V_ROLL)
@@ -354,4 +349,4 @@ class FourWheel:
         y_n = s.y + dt * (vx_n * sn + vy_n * c)
         o = omega_new
         wheels = (o[0], o[1], o[2], o[3])
-        return VehicleState(vx_n, vy_n, r_n, x_n, y_n, psi_n, wheels, ax, ay, self.relaxed_slip)
+        return VehicleState(vx_n, vy_n, r_n, x_n, y_n, psi_n, wheels, ax, ay, tire_slip)

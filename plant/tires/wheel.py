@@ -45,6 +45,7 @@ from __future__ import annotations
 import math
 from math import atan, cos, sin, sqrt
 
+from espsim.dbc.units import GRAVITY
 from espsim.plant.tires.magic_formula import EPS, MagicFormula
 
 SLIDE_FROM = 0.3
@@ -56,6 +57,11 @@ COMBINED_FULL = 0.3
 """... and fully from this share on (a smoothstep in between)."""
 SLIDE_FULL = 1.0
 """Total slip from which the force points exactly against the sliding velocity."""
+
+
+def reference_load_n(mass_kg: float) -> float:
+    """The load at which the road's μ is a car's tire peak: its mean static wheel load, m·g/4."""
+    return mass_kg * GRAVITY / 4.0
 
 
 class WheelTire:
