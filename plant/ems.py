@@ -8,38 +8,40 @@ driver's torque returns, and records the time (as the HCU's watchdog does for br
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 from espsim.plant.drivetrain import RAD_S_PER_RPM, Drivetrain
-from espsim.plant.hydraulics import TIME_SLACK_S
+from espsim.plant.hydraulics import RequestTimeout
 
 REQUEST = "ESP_EngineRequest"
 MESSAGE = "EMS_EngineTorque"
 
 
-@dataclass
 class TorqueRequestWatchdog:
     """Takes valid ESP torque requests; forgets them when they stop coming."""
 
-    timeout_s: float
-    last_valid_s: float | None = None
-    reduction_pct: float = 0.0
-    """The torque reduction in force, % of the driver's torque."""
-    timed_out: bool = False
-    events: list[float] = field(default_factory=list)
-    """Times (s) at which a reduction was dropped because the requests stopped."""
+    def __init__(self, timeout_s: float) -> None:
+        self.timer = RequestTimeout(timeout_s)
+        self.reduction_pct = 0.0
+        """The torque reduction in force, % of the driver's torque."""
+        self.events: list[float] = []
+        """Times (s) at which a reduction was dropped because the requests stopped."""
+
+    @property
+    def last_valid_s(self) -> float | None:
+        return self.timer.last_valid_s
+
+    @property
+    def timed_out(self) -> bool:
+        """True while the requests have stopped (until the next valid one)."""
+        return self.timer.expired
 
     def accept(self, now: float, active: bool, reduction_pct: float) -> None:
         """A request that passed every E2E and range check arrived at ``now``."""
-        self.last_valid_s = now
+        self.timer.accept(now)
         self.reduction_pct = reduction_pct if active else 0.0
-        self.timed_out = False
 
     def reduction(self, now: float) -> float:
         """The reduction to apply at ``now``, % (0 once the requests have stopped)."""
-        last = self.last_valid_s
-        if last is not None and not self.timed_out and now - last > self.timeout_s + TIME_SLACK_S:
-            self.timed_out = True
+        if self.timer.expires(now):
             if self.reduction_pct > 0.0:
                 self.events.append(now)
             self.reduction_pct = 0.0

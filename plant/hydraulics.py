@@ -23,7 +23,7 @@ caliper compliance) within the phase's rate limit, between 0 and ``max_pressure_
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from espsim.plant.models.state import ZERO4, Wheels
 from espsim.plant.vehicle import Hydraulics as HydraulicsParams
@@ -171,6 +171,29 @@ class HydraulicUnit:
 
 
 @dataclass
+class RequestTimeout:
+    """When valid requests stop coming: more than ``timeout_s`` (with float slack) after the
+    last one. Shared by the HCU's brake watchdog and the EMS's torque-request watchdog."""
+
+    timeout_s: float
+    last_valid_s: float | None = None
+    expired: bool = False
+    """True from the first time past the timeout until the next valid request."""
+
+    def accept(self, now: float) -> None:
+        """A request that passed every E2E and range check arrived at ``now``."""
+        self.last_valid_s = now
+        self.expired = False
+
+    def expires(self, now: float) -> bool:
+        """True once: at the first ``now`` past the timeout (``expired`` stays set after it)."""
+        last = self.last_valid_s
+        if self.expired or last is None or now - last <= self.timeout_s + TIME_SLACK_S:
+            return False
+        self.expired = True
+        return True
+
+
 class RequestWatchdog:
     """Takes valid brake requests; hands every wheel back to the driver when they stop.
 
@@ -180,31 +203,33 @@ class RequestWatchdog:
     master-cylinder pressure, nothing the ESP built stays) and the event is recorded.
     """
 
-    timeout_s: float
-    last_valid_s: float | None = None
-    controlled: Controlled = NONE_CONTROLLED
-    requested: Wheels = ZERO4
-    """The ESP's target per wheel, bar (meaningful only where ``controlled``)."""
-    failsafe: bool = False
-    events: list[float] = field(default_factory=list)
-    """Times (s) at which the watchdog released the brakes."""
+    def __init__(self, timeout_s: float) -> None:
+        self.timer = RequestTimeout(timeout_s)
+        self.controlled: Controlled = NONE_CONTROLLED
+        self.requested: Wheels = ZERO4
+        """The ESP's target per wheel, bar (meaningful only where ``controlled``)."""
+        self.events: list[float] = []
+        """Times (s) at which the watchdog released the brakes."""
+
+    @property
+    def last_valid_s(self) -> float | None:
+        return self.timer.last_valid_s
+
+    @property
+    def failsafe(self) -> bool:
+        """True while the brakes are released because the requests stopped."""
+        return self.timer.expired
 
     def accept(self, now: float, controlled: Controlled, targets: Wheels) -> None:
         """A request that passed every E2E and range check arrived at ``now``."""
-        self.last_valid_s = now
+        self.timer.accept(now)
         self.controlled = controlled
         self.requested = targets
-        self.failsafe = False
 
     def command(self, now: float) -> tuple[Controlled, Wheels]:
         """Which wheels the ESP controls at ``now`` and their targets (bar)."""
-        if (
-            self.last_valid_s is not None
-            and now - self.last_valid_s > self.timeout_s + TIME_SLACK_S
-        ):
-            if not self.failsafe:
-                self.failsafe = True
-                self.events.append(now)
+        if self.timer.expires(now):
+            self.events.append(now)
             self.controlled = NONE_CONTROLLED
             self.requested = ZERO4
         return self.controlled, self.requested
