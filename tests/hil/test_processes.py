@@ -417,6 +417,9 @@ def test_procfs_sees_a_child_its_state_and_command_line() -> None:
     try:
         assert child.pid in child_processes(os.getpid())
         assert process_state(child.pid) in {"R", "S", "D"}
+        # until the child has exec'd, /proc shows the parent's (or an empty) command line
+        with contextlib.suppress(AssertionError):
+            wait_until(lambda: "marker" in command_line(child.pid), 5.0, "the child's exec")
         assert command_line(child.pid).endswith("marker ")
     finally:
         child.kill()
