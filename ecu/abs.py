@@ -6,7 +6,9 @@ it controls and their target pressures (bar), the form of ``PlantSimulation.requ
 
 Per channel (FL, FR and one rear channel), with the wheel's circumferential acceleration
 ``a`` (m/s², from the speed difference over one cycle) and its slip
-``λ = (v_ref − v_wheel) / v_ref``, thresholds from :class:`~ecu.calibration.AntiLock`:
+``λ = (v_ref − v_wheel) / max(v_ref, slip_floor_speed_mps)`` (at low speed a slip threshold
+becomes a speed difference: a reference a few tenths of a m/s off does not read as deep slip
+at 2 m/s), thresholds from :class:`~ecu.calibration.AntiLock`:
 
 1. released (the driver's pressure passes): ``a < −a_thr`` with ``λ > entry_slip`` → hold;
    ``λ > λ1`` alone → dump.
@@ -26,11 +28,18 @@ Front axle: yaw-moment build-up delay (split μ). From the first front control c
 front wheel's target is kept within ``yaw_initial_difference_bar`` of the other front wheel's
 pressure, and that allowed difference grows at ``yaw_difference_rate_bar_per_s``: the
 high-μ front wheel's pressure rises slowly, so the yaw moment builds up at a rate a driver
-can follow. Below ``min_speed_mps`` or with the driver off the brake every wheel is released.
+can follow. With the yaw-rate error given (the ESP passes measured − reference yaw rate) the
+allowed difference follows the car's course instead (the error plus the heading error it has
+integrated since the first front cycle over ``HEADING_TIME_S``): it grows at
+``yaw_feedback_rate_bar_per_s`` while |error| < ``yaw_error_low_deg_s``, shrinks at that rate
+(not below the initial difference) while the car yaws towards the harder-braked side faster
+than ``yaw_error_high_deg_s``, and holds between. Below ``min_speed_mps`` or with the driver
+off the brake every wheel is released.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from espsim.ecu.calibration import AntiLock
@@ -43,6 +52,8 @@ PHASE_NAMES = ("released", "hold", "dump", "hold-after-dump", "fast-build", "slo
 
 BRAKE_OFF_BAR = 0.5
 """bar: a master-cylinder pressure below this is the driver off the brake."""
+HEADING_TIME_S = 2.0
+"""s: a heading error counts in the course error as this much yaw rate per radian (1/s)."""
 AT_DRIVER_BAR = 0.5
 """bar: a target this close to the master cylinder is the driver's pressure."""
 
@@ -82,7 +93,7 @@ class WheelChannel:
         accel = 0.0 if self.last_speed < 0.0 else (speed - self.last_speed) / dt
         self.last_speed = speed
         self.acceleration = accel
-        slip = (reference - speed) / reference if reference > 0.0 else 0.0
+        slip = (reference - speed) / max(reference, cal.slip_floor_speed_mps, 1e-3)
         decel_thr = -cal.decel_threshold_mps2
         phase = self.phase
         if phase == RELEASED:
@@ -159,6 +170,8 @@ class AntiLockBraking:
         self.rear = WheelChannel(cal)
         self.yaw_allowed_bar = -1.0
         """bar: the front pressure difference allowed now; −1 while no front wheel cycles."""
+        self.heading = 0.0
+        """rad: the heading error built up since the front wheels started cycling."""
 
     def step(
         self,
@@ -167,8 +180,13 @@ class AntiLockBraking:
         reference_speed_mps: float,
         master_bar: float,
         wheel_pressures_bar: Floats4,
+        yaw_rate_error: float | None = None,
     ) -> AbsCommand:
-        """One cycle of ``dt`` s: the wheels the ABS controls and their targets (bar)."""
+        """One cycle of ``dt`` s: the wheels the ABS controls and their targets (bar).
+
+        ``yaw_rate_error`` (rad/s, measured − the driver's reference; None: not known) lets the
+        front pressure difference grow fast while the car holds its course and shrink when it
+        yaws towards the harder-braked side (see the module docstring)."""
         cal = self.cal
         fl, fr, rear = self.front_left, self.front_right, self.rear
         v_fl, v_fr, v_rl, v_rr = wheel_speeds_mps
@@ -179,6 +197,7 @@ class AntiLockBraking:
                 channel.release(master_bar)
                 channel.last_speed = speed
             self.yaw_allowed_bar = -1.0
+            self.heading = 0.0
             m = master_bar
             return AbsCommand((False, False, False, False), (m, m, m, m))
         ref = reference_speed_mps
@@ -189,8 +208,20 @@ class AntiLockBraking:
         if c_fl or c_fr:
             if self.yaw_allowed_bar < 0.0:
                 self.yaw_allowed_bar = cal.yaw_initial_difference_bar
-            else:
+            elif yaw_rate_error is None:
                 self.yaw_allowed_bar += cal.yaw_difference_rate_bar_per_s * dt
+            else:
+                # the course: the yaw rate plus the heading it has built since the first cycle
+                self.heading += yaw_rate_error * dt
+                course = yaw_rate_error + self.heading / HEADING_TIME_S
+                towards = course if p_fl >= p_fr else -course
+                fast = cal.yaw_feedback_rate_bar_per_s * dt
+                if towards > math.radians(cal.yaw_error_high_deg_s):
+                    self.yaw_allowed_bar = max(
+                        cal.yaw_initial_difference_bar, self.yaw_allowed_bar - fast
+                    )
+                elif abs(course) < math.radians(cal.yaw_error_low_deg_s):
+                    self.yaw_allowed_bar += fast
             allowed = self.yaw_allowed_bar
             if t_fl > p_fr + allowed:
                 t_fl = max(p_fr + allowed, 0.0)

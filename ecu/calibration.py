@@ -70,6 +70,10 @@ class Estimator:
     lat_accel_noise_m_s2: float = param(positive, "m/s²", "1σ of the lateral accelerometer")
     initial_variance_vy: float = param(positive, "(m/s)²", "P0, vy")
     initial_variance_r: float = param(positive, "(rad/s)²", "P0, r")
+    side_slip: Literal["kinematic", "filter"] = param(
+        doc="side slip from the kinematic/model blend (ecu/side_slip.py) or the filter's vy",
+        default="kinematic",
+    )
 
 
 @dataclass(frozen=True)
@@ -144,6 +148,9 @@ class AntiLock:
     """ABS (ecu/abs.py): Bosch-style build/hold/dump per wheel; an optional ``[abs]`` section
     (the defaults are the sedan's tuning). Wheel accelerations are circumferential, m/s²."""
 
+    enabled: bool = param(
+        doc="false: the ECU has no ABS (the driver can lock the wheels)", default=True
+    )
     decel_threshold_mps2: float = param(positive, "m/s²", "−a: hold, then dump, below −a", 25.0)
     accel_threshold_mps2: float = param(positive, "m/s²", "+a: wheel re-accelerated", 4.0)
     strong_accel_threshold_mps2: float = param(positive, "m/s²", "+A: fast reapply", 40.0)
@@ -157,11 +164,23 @@ class AntiLock:
     )
     release_after_s: float = param(positive, "s", "at the driver's pressure this long", 0.2)
     min_speed_mps: float = param(non_negative, "m/s", "no control below this speed", 0.5)
+    slip_floor_speed_mps: float = param(
+        non_negative, "m/s", "slip = speed difference / max(reference, this)", 2.0
+    )
     yaw_initial_difference_bar: float = param(
         non_negative, "bar", "front pressure difference allowed at the first dump", 8.0
     )
     yaw_difference_rate_bar_per_s: float = param(
-        non_negative, "bar/s", "growth of the allowed front difference (split μ)", 1.0
+        non_negative, "bar/s", "growth of the allowed front difference without yaw feedback", 1.0
+    )
+    yaw_feedback_rate_bar_per_s: float = param(
+        non_negative, "bar/s", "change of the allowed front difference with yaw feedback", 30.0
+    )
+    yaw_error_low_deg_s: float = param(
+        non_negative, "deg/s", "below this yaw-rate error the front difference grows", 2.0
+    )
+    yaw_error_high_deg_s: float = param(
+        non_negative, "deg/s", "beyond this (towards the braked side) it shrinks", 3.5
     )
 
 

@@ -167,23 +167,24 @@ class EcuNode:
 
     # -- frames in -------------------------------------------------------------------------
     def inputs(self, now: float) -> EspInputs:
-        """This cycle's inputs: a message's signals only while its status is usable."""
+        """This cycle's inputs in SI units (the node's one conversion from the DBC's deg,
+        deg/s and km/h): a message's signals only while its status is usable."""
         rx = self.rx
         sas, imu, wss, hcu = (rx[n] for n in _INPUTS)
         swa = swa_rate = yaw = ay = ax = None
         if sas.usable and sas.values["SAS_Valid"] == 1:
-            swa = sas.values["SAS_SteeringWheelAngle"]
-            swa_rate = sas.values["SAS_SteeringWheelSpeed"]
+            swa = math.radians(sas.values["SAS_SteeringWheelAngle"])
+            swa_rate = math.radians(sas.values["SAS_SteeringWheelSpeed"])
         if imu.usable:
             v = imu.values
-            yaw = v["IMU_YawRate"] if v["IMU_YawRateValid"] == 1 else None
+            yaw = math.radians(v["IMU_YawRate"]) if v["IMU_YawRateValid"] == 1 else None
             ay = v["IMU_LatAccel"] if v["IMU_LatAccelValid"] == 1 else None
             ax = v["IMU_LongAccel"] if v["IMU_LongAccelValid"] == 1 else None
         wheels = None
         if wss.usable:
             v = wss.values
             wheels = tuple(
-                None if v[name] == bad else v[name]
+                None if v[name] == bad else v[name] / KPH_PER_MPS
                 for name, bad in zip(_WHEEL_SPEEDS, self._invalid_wheel, strict=True)
             )
         pressures = master = None
@@ -192,12 +193,12 @@ class EcuNode:
             pressures = (v[_PRESSURES[0]], v[_PRESSURES[1]], v[_PRESSURES[2]], v[_PRESSURES[3]])
             master = v["HCU_MasterCylinderPressure"]
         return EspInputs(
-            steering_wheel_deg=swa,
-            steering_wheel_rate_deg_s=swa_rate,
-            yaw_rate_deg_s=yaw,
-            lat_accel=ay,
-            long_accel=ax,
-            wheel_kph=wheels,  # type: ignore[arg-type]
+            steering_wheel_rad=swa,
+            steering_wheel_rate_rad_s=swa_rate,
+            yaw_rate_rad_s=yaw,
+            lat_accel_mps2=ay,
+            long_accel_mps2=ax,
+            wheel_speeds_mps=wheels,  # type: ignore[arg-type]
             pressures_bar=pressures,
             sas=_health(sas, now),
             imu=_health(imu, now),

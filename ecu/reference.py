@@ -31,25 +31,6 @@ def side_slip_limit(mu: float, gain: float) -> float:
     return math.atan(gain * mu * GRAVITY)
 
 
-class FrictionEstimate:
-    """μ for the reference: from the calibration, or from the lateral acceleration the car
-    has shown (peak-held, decaying at ``decay_per_s``), never below the calibration's floor."""
-
-    def __init__(self, cal: ReferenceCal, decay_per_s: float = 0.05) -> None:
-        self.cal = cal
-        self.decay_per_s = decay_per_s
-        self.mu = cal.mu
-
-    def update(self, dt: float, ay: float | None, ax: float | None) -> float:
-        cal = self.cal
-        if cal.mu_mode == "calibration":
-            return cal.mu
-        shown = math.hypot(ay or 0.0, ax or 0.0) / GRAVITY
-        held = max(shown, self.mu - self.decay_per_s * dt)
-        self.mu = min(cal.mu_max, max(cal.mu, held))
-        return self.mu
-
-
 class Target(NamedTuple):
     """What the controller tracks."""
 

@@ -23,7 +23,19 @@ plus ax integration"):
   one cycle is spinning up or locking, not rolling with the car. Wheels never pull the
   estimate down while braking (they all run below the car): an ax that reads too little
   deceleration drifts it up until the brakes are released; one that reads too much is caught
-  by the wheels at ``CATCH_UP``.
+  by the wheels at ``CATCH_UP``. Only when all four wheels are steady and within
+  ``AGREE_SHARE`` of each other and none locked (lightly braked, as at the end of an ABS
+  stop, they all roll with the car) do they pull an estimate above them down, at ``PULL_DOWN``.
+- Accelerometer offset: the accelerometer reads the specific force, so on a grade θ it reads
+  ``g·sin θ`` more than the car's acceleration along the road (and a bias shifts it the same
+  way). While the wheels roll freely the offset is learned as the difference between
+  ax + r·vy integrated and the wheels' speed change, over the time they have rolled freely
+  (a window that forgets at ``OFFSET_TIME_S``; ``OFFSET_PRIOR_S`` of zero offset weigh
+  against a short window's wheel-speed noise; ``OFFSET_DEADBAND`` of it ignored; bounded by
+  ``MAX_OFFSET``) and taken off every
+  prediction, so braking uphill does not read the car
+  too fast (8 % grade: 1.96 m/s too fast without it, the ABS dumping for a slip it did not
+  have).
 - Standstill: every wheel reads below ``STILL_WHEEL`` and the filtered |a| is below
   ``STILL_ACCEL`` for ``STILL_S``: the estimate is 0, and stays 0 while every wheel stays
   below ``STILL_WHEEL`` (locked wheels sliding read 0 too, but decelerate the car).
@@ -55,8 +67,21 @@ CATCH_UP = 1.0
 WHEEL_ACCEL = 0.5 * GRAVITY
 """m/s²: a wheel changing speed faster than this is spinning up or locking, not rolling with
 the car, and does not lift the estimate."""
+AGREE_SHARE = 0.02
+"""four steady wheels within this share of each other roll with the car, braked or not."""
+PULL_DOWN = 2.0
+"""m/s²: how fast four agreeing, steady wheels pull an estimate above them down."""
 RELEASED_S = 0.5
 """s: how long after the last braked wheel the wheels are trusted as rolling freely."""
+OFFSET_TIME_S = 5.0
+"""s: how fast the accelerometer-offset estimate (grade, bias) forgets old driving."""
+OFFSET_PRIOR_S = 0.1
+"""s: weight of the prior (zero offset) against the free-rolling window."""
+OFFSET_DEADBAND = 0.1
+"""m/s²: a learned offset is used only beyond this (≈ 1 % grade; 0.5 s of noisy wheel speeds
+learn up to ≈ 0.07 m/s², which over a 20 s locked-wheel slide would be 1.4 m/s)."""
+MAX_OFFSET = 0.35 * GRAVITY
+"""m/s²: the largest offset learned (a 35 % grade)."""
 ACCEL_FILTER_S = 0.1
 """s: time constant of the |a| low-pass used by the standstill test."""
 
@@ -73,6 +98,12 @@ class ReferenceSpeed:
         self._released_s = RELEASED_S
         self._wheels: list[float] = []
         """the wheel speeds at the CG of the last cycle, m/s"""
+        self.offset = 0.0
+        """m/s²: what the accelerometer reads beyond the car's acceleration (grade, bias)"""
+        self._free_speed: float | None = None
+        """the median free-rolling wheel of the last cycle, m/s (None: not free then)"""
+        self._offset_sums = (0.0, 0.0)
+        """(∫(ax + r·vy) − Δv_wheels, ∫dt) over the forgetting window, (m/s, s)"""
 
     def step(
         self,
@@ -88,7 +119,7 @@ class ReferenceSpeed:
         """One cycle of ``dt`` s: the speed estimate, m/s. ``vy`` (m/s, e.g. from
         :class:`~espsim.ecu.side_slip.SideSlipEstimator`) adds the r·vy term of v̇x = ax + r·vy,
         which matters in a skid (r·vy of 8 m/s² in a spinning sedan)."""
-        a_x = ax or 0.0
+        a_x = (ax or 0.0) - self.offset
         a_mag = math.hypot(a_x, ay or 0.0)
         self._accel += (a_mag - self._accel) * min(1.0, dt / ACCEL_FILTER_S)
         at_cg: list[float] = []
@@ -116,11 +147,25 @@ class ReferenceSpeed:
         predicted = max(0.0, last + accel * dt)
         v_new = predicted
         self._released_s = self._released_s + dt if len(free) == len(at_cg) else 0.0
+        if self._released_s < RELEASED_S or not at_cg:
+            self._free_speed = None
         if not at_cg:
             pass
         elif self._released_s >= RELEASED_S:
             measured = sorted(free)[len(free) // 2] if len(free) % 2 else _median_even(free)
             v_new = predicted + self.blend * (measured - predicted)
+            if self._free_speed is not None and ax is not None:
+                keep = 1.0 - min(1.0, dt / OFFSET_TIME_S)
+                excess, window = self._offset_sums
+                excess = excess * keep + (ax + (yaw_rate or 0.0) * vy) * dt
+                excess -= measured - self._free_speed
+                window = window * keep + dt
+                self._offset_sums = (excess, window)
+                learned = excess / (window + OFFSET_PRIOR_S)
+                # what a short window's wheel noise makes up is not taken for a grade
+                offset = math.copysign(max(0.0, abs(learned) - OFFSET_DEADBAND), learned)
+                self.offset = min(MAX_OFFSET, max(-MAX_OFFSET, offset))
+            self._free_speed = measured
         else:
             previous = previous_wheels
             plausible = [
@@ -131,6 +176,13 @@ class ReferenceSpeed:
             ]
             fastest = max(plausible) if plausible else predicted
             v_new = max(predicted, min(fastest, predicted + CATCH_UP * dt))
+            if (
+                len(plausible) == len(at_cg) == 4
+                and LOCKED_RATIO * last < fastest < v_new
+                and fastest - min(plausible) <= AGREE_SHARE * fastest
+            ):
+                # every wheel rolls with the others, steadily: together they are the car
+                v_new = max(fastest, v_new - PULL_DOWN * dt)
         if wheel_mps is not None and all(v is not None and v < STILL_WHEEL for v in wheel_mps):
             if self._accel < STILL_ACCEL or self._still_s >= STILL_S:  # once still, latched
                 self._still_s += dt

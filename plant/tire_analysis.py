@@ -99,3 +99,18 @@ def tire_analysis(vehicle: Vehicle) -> dict[str, Any]:
         "tires": {"front": curves(tire, front, mu), "rear": curves(tire, rear, mu)},
         "tire_figures": {"front": figures(tire, front, mu), "rear": figures(tire, rear, mu)},
     }
+
+
+def peak_braking_mu(vehicle: Vehicle, mu: float) -> float:
+    """The tires' longitudinal peak friction coefficient on road friction ``mu`` at the static
+    wheel loads, the axles weighted by load: the best a braking car can average."""
+    tire = wheel_tire(vehicle)
+    front, rear = static_wheel_loads(vehicle)
+    peak_f = figures(tire, front, mu)["peak_longitudinal_mu"]
+    peak_r = figures(tire, rear, mu)["peak_longitudinal_mu"]
+    return (peak_f * front + peak_r * rear) / (front + rear)
+
+
+def ideal_stopping_distance(vehicle: Vehicle, mu: float, speed_mps: float) -> float:
+    """v² / (2·μ_peak·g), m: the stop at the tires' peak (:func:`peak_braking_mu`)."""
+    return speed_mps**2 / (2.0 * peak_braking_mu(vehicle, mu) * GRAVITY)

@@ -233,6 +233,11 @@ LOCKED_BELOW_KPH = 0.5
 """km/h: a wheel that reports less than this while the car still moves is locked."""
 MOVING_ABOVE_MPS = 0.5
 """m/s: the car still moves (a wheel at rest then is locked, not parked)."""
+SLIP_LIMIT = 0.3
+"""a wheel beyond this longitudinal slip (reported speed against the true ground speed) is
+deep in the slide (issue 14 §4)."""
+SLIP_FROM_S = 0.3
+"""s after the brake start from which slip is judged (the first ABS cycle may lock briefly)."""
 
 
 def straight_braking(
@@ -247,15 +252,22 @@ def straight_braking(
     wheel_kph: list[np.ndarray],
 ) -> dict[str, Any]:
     """Straight-line braking from ``brake_start_s``: stopping time (s from the brake start),
-    distance (m), mean deceleration (m/s²), and each wheel's time locked (s, from its
-    reported wheel speed while the car moved; FL FR RL RR)."""
+    distance (m), mean deceleration (m/s²), each wheel's time locked (s, from its
+    reported wheel speed while the car moved; FL FR RL RR), and ``over_slip_s``: how long any
+    wheel was beyond ``SLIP_LIMIT`` slip from ``SLIP_FROM_S`` after the brake start on."""
     start = first_index(t >= brake_start_s)
     if start is None:
         return {"stopped": False, "reason": "the run ended before the brake"}
     stop = first_index((t > t[start]) & _stopped(vx, vy, r))
     end = stop if stop is not None else len(t) - 1
     elapsed = float(t[end] - t[start])
-    moving = np.interp(wheel_t, t, np.hypot(vx, vy)) > MOVING_ABOVE_MPS
+    ground = np.interp(wheel_t, t, np.hypot(vx, vy))
+    moving = ground > MOVING_ABOVE_MPS
+    judged = moving & (wheel_t >= brake_start_s + SLIP_FROM_S)
+    speed = np.maximum(ground, MOVING_ABOVE_MPS)
+    deep = np.zeros(wheel_t.shape, dtype=bool)
+    for w in wheel_kph:
+        deep |= (speed - w / KPH_PER_MPS) / speed > SLIP_LIMIT
     cycle = float(np.median(np.diff(wheel_t))) if wheel_t.size > 1 else 0.0
     locked = {
         f"locked_{name}_s": float(np.count_nonzero(moving & (w < LOCKED_BELOW_KPH)) * cycle)
@@ -271,6 +283,7 @@ def straight_braking(
             else None
         ),
         "speed_at_brake_kph": float(vx[start] * KPH_PER_MPS),
+        "over_slip_s": float(np.count_nonzero(judged & deep) * cycle),
         **locked,
     }
 

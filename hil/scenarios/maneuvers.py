@@ -16,7 +16,8 @@ from espsim.dbc.paramfile import above_below, between, non_negative, param, posi
 from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios import evaluation, launch
-from espsim.hil.scenarios.kind import Maneuver, entry_speed_mps, ramp, road_mu
+from espsim.hil.scenarios.braking import SPLIT_MU_BRAKING, STRAIGHT_BRAKING
+from espsim.hil.scenarios.kind import Maneuver, entry_speed_mps, road_mu
 from espsim.hil.scenarios.ramp_and_hold import RAMP_AND_HOLD
 from espsim.hil.scenarios.turn_braking import BRAKING_IN_TURN
 from espsim.plant.driver import (
@@ -24,7 +25,6 @@ from espsim.plant.driver import (
     MuChange,
     PathFollower,
     SineWithDwell,
-    SplitMu,
     StepSteer,
 )
 from espsim.plant.simulation import PlantSimulation
@@ -67,22 +67,6 @@ class DoubleLaneChangeParams:
     vehicle_width_m: float = param(positive, "m", "sets the ISO 3888-2 lane widths")
     start_x_m: float = param(non_negative, "m", "where the first lane section begins")
     preview_s: float = param(positive, "s", "the driver's preview time")
-
-
-@dataclass(frozen=True)
-class SplitMuParams:
-    mu_left: float = param(above_below(0.0, 2.0))
-    mu_right: float = param(above_below(0.0, 2.0))
-    brake_bar: float = param(positive, "bar", "driver's master-cylinder pressure")
-    brake_start_s: float = param(non_negative, "s")
-    brake_ramp_s: float = param(positive, "s", "time to reach the pressure")
-
-
-@dataclass(frozen=True)
-class StraightBrakingParams:
-    brake_bar: float = param(positive, "bar", "driver's master-cylinder pressure")
-    brake_start_s: float = param(non_negative, "s")
-    brake_ramp_s: float = param(positive, "s", "time to reach the pressure")
 
 
 @dataclass(frozen=True)
@@ -217,63 +201,6 @@ def _lane_change_eval(
     return evaluation.lane_keeping(x, y, centre, half, p.vehicle_width_m / 2.0, lanes[-1][1])
 
 
-# split-mu braking
-def _split_driver(s: Scenario, v: Vehicle) -> DriverInput:
-    p: SplitMuParams = s.params
-
-    brake = ramp(p.brake_bar, p.brake_start_s, p.brake_ramp_s)
-    return DriverInput(
-        s.name, entry_speed_mps(s), s.duration_s, brake_bar=brake, mu=SplitMu(p.mu_left, p.mu_right)
-    )
-
-
-def _split_eval(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle) -> dict[str, Any]:
-    if truth is None:
-        return {"verdict": None, "reason": "needs the plant's positions"}
-    return {
-        **evaluation.split_mu_braking(
-            truth.array("t"),
-            truth.array("x"),
-            truth.array("y"),
-            truth.array("psi"),
-            truth.array("vx"),
-            truth.array("vy"),
-            truth.array("r"),
-        ),
-        "verdict": None,
-    }
-
-
-def _braking_driver(s: Scenario, v: Vehicle) -> DriverInput:
-    p: StraightBrakingParams = s.params
-
-    brake = ramp(p.brake_bar, p.brake_start_s, p.brake_ramp_s)
-    return DriverInput(s.name, entry_speed_mps(s), s.duration_s, brake_bar=brake, mu=road_mu(s))
-
-
-def _braking_eval(
-    s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle
-) -> dict[str, Any]:
-    if truth is None:
-        return {"verdict": None, "reason": "needs the plant's positions"}
-    p: StraightBrakingParams = s.params
-    wheels = [trace.signal("WSS_WheelSpeeds", f"WSS_Speed{w}") for w in ("FL", "FR", "RL", "RR")]
-    return {
-        **evaluation.straight_braking(
-            truth.array("t"),
-            truth.array("x"),
-            truth.array("y"),
-            truth.array("vx"),
-            truth.array("vy"),
-            truth.array("r"),
-            p.brake_start_s,
-            wheels[0][0],
-            [values for _, values in wheels],
-        ),
-        "verdict": None,
-    }
-
-
 def _mu_jump_driver(s: Scenario, v: Vehicle) -> DriverInput:
     p: MuJumpParams = s.params
     steering = StepSteer(p.steering_wheel_deg, p.steer_start_s, p.steer_rate_deg_s)
@@ -318,18 +245,8 @@ MANEUVERS: dict[str, Maneuver] = {
         _lane_change_eval,
         "ISO 3888-2 double lane change with a path-following driver",
     ),
-    "split-mu-braking": Maneuver(
-        SplitMuParams,
-        _split_driver,
-        _split_eval,
-        "straight-line braking with different friction left and right",
-    ),
-    "straight-braking": Maneuver(
-        StraightBrakingParams,
-        _braking_driver,
-        _braking_eval,
-        "straight-line braking: stopping distance and time, deceleration, wheel lock times",
-    ),
+    "split-mu-braking": SPLIT_MU_BRAKING,
+    "straight-braking": STRAIGHT_BRAKING,
     "mu-jump": Maneuver(
         MuJumpParams,
         _mu_jump_driver,

@@ -28,6 +28,7 @@ from espsim.dbc.paramfile import (
     resolve,
 )
 from espsim.hil.report.trace import Trace, TruthTrace
+from espsim.hil.scenarios.braking import SplitMuParams
 from espsim.hil.scenarios.estimates import estimation_errors
 from espsim.hil.scenarios.kind import Maneuver
 from espsim.hil.scenarios.maneuvers import (  # re-exported: the kinds and their parameters
@@ -35,7 +36,6 @@ from espsim.hil.scenarios.maneuvers import (  # re-exported: the kinds and their
     DoubleLaneChangeParams,
     SineWithDwellParams,
     SlowlyIncreasingSteerParams,
-    SplitMuParams,
     StepSteerParams,
     lane_change_path,
     lane_change_sections,

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import pytest
 
-from espsim.dbc.units import GRAVITY
 from espsim.ecu.abs import HOLD, RELEASED, AntiLockBraking
 from espsim.ecu.calibration import AntiLock, load_calibration
 from espsim.plant import tire_analysis
@@ -81,15 +80,9 @@ def stop(
 
 
 def ideal_distance(mu: float, speed_kph: float) -> float:
-    """v²/(2·μ_peak·g), μ_peak the tire's longitudinal peak at the static loads (axles weighted
-    by load)."""
+    """v²/(2·μ_peak·g), μ_peak the tire's longitudinal peak at the static loads."""
     vehicle = load_vehicle("sedan").with_mu(mu)
-    tire = tire_analysis.wheel_tire(vehicle)
-    front, rear = tire_analysis.static_wheel_loads(vehicle)
-    peak_f = tire_analysis.figures(tire, front, mu)["peak_longitudinal_mu"]
-    peak_r = tire_analysis.figures(tire, rear, mu)["peak_longitudinal_mu"]
-    peak = (peak_f * front + peak_r * rear) / (front + rear)
-    return (speed_kph / 3.6) ** 2 / (2.0 * peak * GRAVITY)
+    return tire_analysis.ideal_stopping_distance(vehicle, mu, speed_kph / 3.6)
 
 
 @pytest.mark.parametrize("mu", [0.9, 0.5, 0.3])

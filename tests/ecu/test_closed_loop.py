@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import bisect
 import math
+from dataclasses import replace
 
 from closed_loop import closed_loop
 
+from espsim.ecu.calibration import load_calibration
 from espsim.ecu.esp import EspState
 from espsim.plant.driver import DriverInput, SineSteer, SineWithDwell, StepSteer
 from espsim.plant.vehicle import load_vehicle
@@ -52,12 +54,16 @@ def test_no_intervention_in_a_gentle_lane_change_on_a_dry_road() -> None:
 
 
 def test_kalman_filter_converges_from_a_wrong_initial_state() -> None:
+    """The filter's own side slip (``side_slip = "filter"``): the kinematic blend, default
+    since issue 14, integrates at the limit and keeps a wrong start there (about 1° here)."""
     vehicle = load_vehicle("article")  # seed-001 sensor noise, mu = 0.35
     step = 0.06 * 16.0 * 180.0 / math.pi  # seed 001: 0.06 rad road-wheel step at t = 1 s
     driver = DriverInput("step steer", 22.0, 4.0, StepSteer(step, start_s=1.0))
-    with closed_loop(vehicle, driver, seed=11) as rig:
+    article = load_calibration("article")
+    calibration = replace(article, estimator=replace(article.estimator, side_slip="filter"))
+    with closed_loop(vehicle, driver, calibration, seed=11) as rig:
         rig.runner.run(1.0)
-        rig.ecu.esp.estimator.reset(vy=1.5, r=0.2)  # β ≈ 3.9° and a wrong yaw rate
+        rig.ecu.esp.estimators.reset(vy=1.5, r=0.2)  # β ≈ 3.9° and a wrong yaw rate
         true_beta = rig.trace.beta[-1]
         rig.runner.run(driver.duration_s - 1.0)
     tr = rig.trace

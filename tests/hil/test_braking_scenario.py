@@ -18,12 +18,11 @@ from espsim.plant.tire_analysis import static_wheel_loads, wheel_tire
 from espsim.plant.vehicle import load_vehicle
 
 
-def _run(scenario: str | Path, mu: float | None = None) -> dict[str, object]:
+def _run(scenario: str | Path, mu: float | None = None, esp: bool = True) -> dict[str, object]:
     setup = resolve(str(scenario), "sedan", mu=mu)
-    cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, bus="inproc")
+    cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, esp=esp, bus="inproc")
     report = metrics(cfg, run_lockstep(cfg))
-    assert report["verdict"] is None  # a plant-side manoeuvre: metrics, no pass or fail
-    return report["metrics"]
+    return {**report["metrics"], "verdict": report["verdict"]}
 
 
 def _sliding_deceleration(mu: float, decel: float) -> float:
@@ -42,7 +41,7 @@ def _sliding_deceleration(mu: float, decel: float) -> float:
 
 @pytest.mark.parametrize("mu", [0.9, 0.3])
 def test_locked_wheels_brake_at_the_sliding_friction_not_the_peak(mu: float) -> None:
-    m = _run("straight-braking", mu)
+    m = _run("straight-braking", mu, esp=False)  # ESP off: no ABS
     assert m["stopped"] is True
     decel = m["mean_deceleration_mps2"]
     assert isinstance(decel, float)
@@ -51,14 +50,14 @@ def test_locked_wheels_brake_at_the_sliding_friction_not_the_peak(mu: float) -> 
     assert decel < 0.8 * mu * GRAVITY  # well below the peak: ABS has room (the next issue)
     v0 = m["speed_at_brake_kph"] / KPH_PER_MPS  # type: ignore[operator]
     assert m["stopping_distance_m"] == pytest.approx(v0 * v0 / (2 * decel), rel=0.05)
-    for wheel in ("fl", "fr", "rl", "rr"):  # 120 bar locks every wheel (no ABS yet)
+    for wheel in ("fl", "fr", "rl", "rr"):  # 150 bar locks every wheel (no ABS)
         assert m[f"locked_{wheel}_s"] > 0.8 * m["stopping_time_s"]  # type: ignore[operator]
 
 
 def test_a_gentle_brake_locks_no_wheel(tmp_path: Path) -> None:
     text = load_scenario("straight-braking").path.read_text()
     gentle = tmp_path / "gentle.toml"
-    gentle.write_text(text.replace("brake_bar = 120.0", "brake_bar = 25.0"))
+    gentle.write_text(text.replace("brake_bar = 150.0", "brake_bar = 25.0"))
     m = _run(gentle)
     assert m["stopped"] is True
     assert m["mean_deceleration_mps2"] < 0.6 * 0.9 * GRAVITY  # type: ignore[operator]
@@ -122,8 +121,8 @@ def test_grade_and_bank_are_scenario_parameters(tmp_path: Path) -> None:
     steep.write_text(text.replace("mu = 0.9\n", "mu = 0.9\ngrade_pct = 80.0\n"))
     with pytest.raises(ParameterError, match="grade_pct"):
         load_scenario(steep)
-    flat, up = _run("straight-braking"), _run(hill)
-    # uphill the car stops sooner (gravity helps the brakes)
+    flat, up = _run("straight-braking", esp=False), _run(hill, esp=False)
+    # uphill the car stops sooner (gravity helps the brakes; without ABS, the plant alone)
     assert up["stopping_distance_m"] < flat["stopping_distance_m"]  # type: ignore[operator]
 
 

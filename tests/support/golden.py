@@ -28,7 +28,10 @@ front wheel-speed projection (issue 14: v_wheel·cos δ instead of v_wheel / cos
 the three steered ESP-on runs (sedan sine with dwell, article lane change and step steer)
 changed log, states and metrics; split-μ braking (straight ahead) did not move. Then the
 reference speed in the ESP function (issue 14 §2): the four ESP-on runs changed log, states and
-metrics, the ESP-off run its log only. A change that moves a frame by one bit, or a state by
+metrics, the ESP-off run its log only. Then the ECU as a brake-system ECU (issue 14 §1, §2,
+§4: shared estimators with the kinematic side slip, the ABS in the loop, the arbitration, the
+reference speed's accelerometer offset): every run's log changed (the ESP-off run through the
+side-slip signal), the ESP-on runs also their states and metrics. A change that moves a frame by one bit, or a state by
 one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
