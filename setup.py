@@ -52,6 +52,7 @@ COMPILED = [
     "ecu/reference_speed.py",
     "ecu/side_slip.py",
     "ecu/speed.py",
+    "ecu/tcs.py",
     # the plant: every 1 ms step
     "plant/driver.py",
     "plant/drivetrain.py",

@@ -165,6 +165,66 @@ class AntiLock:
     )
 
 
+DrivenAxle = Literal["front", "rear", "all"]
+"""The wheels the engine drives: front (FWD), rear (RWD) or all four (AWD)."""
+
+
+@dataclass(frozen=True)
+class Traction:
+    """TCS (ecu/tcs.py): engine-torque reduction on the driven wheels' mean slip and a brake on
+    a single spinning driven wheel; an optional ``[tcs]`` section (the defaults are the sedan's
+    tuning). Slips are ``(v_wheel − v_ref) / max(v_ref, min_reference_speed_mps)``, −."""
+
+    driven_axle: DrivenAxle = param(
+        doc="front, rear or all: the wheels the engine drives", default="front"
+    )
+    min_reference_speed_mps: float = param(
+        positive, "m/s", "v_min in the slip's denominator (a launch from standstill)", 0.5
+    )
+    driver_brake_bar: float = param(
+        non_negative, "bar", "inactive while the master cylinder is above this", 1.0
+    )
+    target_slip: float = param(
+        between(0.0, 1.0), "-", "the engine holds the mean slip here (at no acceleration)", 0.015
+    )
+    target_slip_per_mps2: float = param(
+        non_negative, "s²/m", "the target grows with the car's acceleration (a grip measure)", 0.005
+    )
+    max_target_slip: float = param(between(0.0, 1.0), "-", "the grown target at most", 0.1)
+    acceleration_filter_s: float = param(
+        positive, "s", "time constant of the reference speed's derivative", 0.1
+    )
+    engine_gain_pct: float = param(
+        non_negative, "%", "torque reduction per unit of slip above the target (P)", 600.0
+    )
+    engine_integral_pct_per_s: float = param(
+        non_negative, "%/s", "reduction rate per unit of slip error (I)", 6000.0
+    )
+    fast_cut_slip: float = param(
+        between(0.0, 1.0), "-", "beyond it the proportional cut is kept (integrator set)", 0.2
+    )
+    max_reduction_pct: float = param(between(0.0, 100.0), "%", "reduction at most", 100.0)
+    brake_entry_slip_difference: float = param(
+        between(0.0, 1.0),
+        "-",
+        "brake a driven wheel this far above its axle's other and the car",
+        0.1,
+    )
+    brake_target_slip_difference: float = param(
+        between(0.0, 1.0), "-", "the brake holds the spinning wheel this far above the other", 0.02
+    )
+    brake_gain_bar: float = param(
+        non_negative, "bar", "brake pressure per unit of slip above its target (P)", 20.0
+    )
+    brake_integral_bar_per_s: float = param(
+        non_negative, "bar/s", "pressure rate per unit of slip error (I)", 100.0
+    )
+    max_brake_bar: float = param(positive, "bar", "brake target at most", 100.0)
+    brake_max_speed_mps: float = param(
+        non_negative, "m/s", "no brake intervention above this reference speed", 20.0
+    )
+
+
 @dataclass(frozen=True)
 class Calibration:
     name: str
@@ -176,6 +236,8 @@ class Calibration:
     diagnostics: Diagnostics
     abs: AntiLock = field(default_factory=AntiLock)
     """Optional ``[abs]`` section."""
+    tcs: Traction = field(default_factory=Traction)
+    """Optional ``[tcs]`` section."""
 
 
 def available_calibrations() -> list[str]:

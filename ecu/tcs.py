@@ -1,0 +1,202 @@
+"""TCS: traction control on the driven wheels, engine torque and brake. Pure, SI units.
+
+Not yet wired into the ECU node: :class:`TractionControl` takes the wheel speeds and a vehicle
+reference speed (m/s) and the master-cylinder pressure (bar) and returns which wheels it
+brakes, their target pressures (bar; the form of ``PlantSimulation.request``) and the share of
+the driver's engine torque to remove (%, ``ESP_EngineRequest.EngReq_TorqueReduction``).
+
+A driven wheel's slip is ``λ = (v_wheel − v_ref) / max(v_ref, v_min)``: finite at a launch from
+standstill, where ``v_ref`` is 0. Thresholds and gains from :class:`~ecu.calibration.Traction`.
+
+- **Engine**: a PI controller on the driven wheels' mean slip against a target that starts
+  at ``target_slip`` (below a slippery tire's peak: past it the wheel spins up within a cycle)
+  and grows with the car's acceleration, a measure of the grip (``target_slip_per_mps2`` × the
+  reference speed's filtered derivative, at most ``max_target_slip``); the integrator never
+  goes below 0, so the reduction falls back to nothing once the wheels grip.
+  Fast cut: while the mean slip exceeds ``fast_cut_slip`` the integrator is raised to the
+  proportional cut, so a large spin removes torque at once and the cut stays when the slip
+  falls (the integrator then gives it back at its own rate). A wheel the brake controls counts
+  in the mean at most at its partner's slip plus the brake's target difference: its excess is
+  the brake's job (split μ), not the engine's.
+- **Brake** (one driven wheel spinning, the other gripping: split μ): per driven axle, a wheel
+  whose slip exceeds its partner's and the vehicle's by ``brake_entry_slip_difference`` is
+  braked by a PI controller on ``λ_wheel − λ_partner`` against
+  ``brake_target_slip_difference``, so the open differential passes the torque the spinning
+  wheel cannot to the gripping one (and the engine is not pulled into the limiter). The wheel
+  is released when the controller's pressure is back at 0; no brake above
+  ``brake_max_speed_mps``.
+
+Everything is released while the driver brakes (master cylinder above ``driver_brake_bar``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from espsim.ecu.calibration import Traction
+
+Flags4 = tuple[bool, bool, bool, bool]
+Floats4 = tuple[float, float, float, float]
+
+AXLES: dict[str, tuple[tuple[int, int], ...]] = {
+    "front": ((0, 1),),
+    "rear": ((2, 3),),
+    "all": ((0, 1), (2, 3)),
+}
+"""The driven axles' wheel pairs (indexes into FL FR RL RR) per ``Traction.driven_axle``."""
+
+
+class TcsCommand(NamedTuple):
+    """Which wheels the TCS brakes (FL FR RL RR), their target pressures (bar; the
+    master-cylinder pressure where not controlled) and the torque reduction (% of the
+    driver's torque, 0: none)."""
+
+    controlled: Flags4
+    targets_bar: Floats4
+    torque_reduction_pct: float
+
+
+class BrakeChannel:
+    """The brake-slip controller of one driven wheel against the other wheel of its axle."""
+
+    def __init__(self, cal: Traction) -> None:
+        self.cal = cal
+        self.active = False
+        self.integral = 0.0
+        """bar: the integrator of the PI controller."""
+        self.target = 0.0
+        """bar: the target pressure of the last cycle (0 while released)."""
+
+    def release(self) -> None:
+        self.active = False
+        self.integral = 0.0
+        self.target = 0.0
+
+    def step(self, dt: float, slip: float, partner_slip: float, partner_braked: bool) -> float:
+        """One cycle; the target pressure (bar), 0 while the wheel is not braked. A wheel
+        whose partner is braked is not (one spinning wheel per axle)."""
+        cal = self.cal
+        difference = slip - partner_slip
+        if not self.active:
+            entry = cal.brake_entry_slip_difference
+            if partner_braked or difference <= entry or slip <= entry:
+                return 0.0
+            self.active = True
+            self.integral = 0.0
+        error = difference - cal.brake_target_slip_difference
+        limit = cal.max_brake_bar
+        integral = self.integral + cal.brake_integral_bar_per_s * error * dt
+        integral = min(limit, max(0.0, integral))
+        self.integral = integral
+        target = min(limit, max(0.0, cal.brake_gain_bar * error + integral))
+        if target <= 0.0 and integral <= 0.0:
+            self.release()
+            return 0.0
+        self.target = target
+        return target
+
+
+class TractionControl:
+    """The TCS function: call :meth:`step` every cycle (FL FR RL RR; m/s, bar)."""
+
+    def __init__(self, cal: Traction) -> None:
+        self.cal = cal
+        self.axles = AXLES[cal.driven_axle]
+        self.channels = [BrakeChannel(cal) for _ in range(4)]
+        self.integral = 0.0
+        """%: the engine controller's integrator."""
+        self.reduction_pct = 0.0
+        """%: the torque reduction of the last cycle."""
+        self.slips: Floats4 = (0.0, 0.0, 0.0, 0.0)
+        """The wheels' slips of the last cycle, −."""
+        self.engine_slip = 0.0
+        """The mean driven slip the engine controller saw in the last cycle, −."""
+        self.last_reference = -1.0
+        """m/s: the reference speed of the last cycle (−1: none yet)."""
+        self.acceleration = 0.0
+        """m/s²: the reference speed's derivative, low-pass filtered (≥ 0 used)."""
+        self.target_slip = cal.target_slip
+        """The engine controller's slip target of the last cycle, −."""
+
+    def reset(self) -> None:
+        """Release every wheel and give the driver's torque back."""
+        for channel in self.channels:
+            channel.release()
+        self.integral = 0.0
+        self.reduction_pct = 0.0
+
+    def step(
+        self,
+        dt: float,
+        wheel_speeds_mps: Floats4,
+        reference_speed_mps: float,
+        master_cylinder_bar: float,
+    ) -> TcsCommand:
+        """One cycle of ``dt`` s: the wheels the TCS brakes, their targets (bar) and the torque
+        reduction (%)."""
+        cal = self.cal
+        v_ref = reference_speed_mps
+        if self.last_reference >= 0.0:
+            rate = (v_ref - self.last_reference) / dt
+            weight = min(1.0, dt / cal.acceleration_filter_s)
+            self.acceleration += (rate - self.acceleration) * weight
+        self.last_reference = v_ref
+        scale = 1.0 / max(v_ref, cal.min_reference_speed_mps)
+        v_fl, v_fr, v_rl, v_rr = wheel_speeds_mps
+        slips = [(v_fl - v_ref) * scale, (v_fr - v_ref) * scale]
+        slips += [(v_rl - v_ref) * scale, (v_rr - v_ref) * scale]
+        self.slips = (slips[0], slips[1], slips[2], slips[3])
+        master = master_cylinder_bar
+        if master > cal.driver_brake_bar:
+            self.reset()
+            return TcsCommand((False, False, False, False), (master, master, master, master), 0.0)
+        channels = self.channels
+        targets = [0.0, 0.0, 0.0, 0.0]
+        brake_allowed = v_ref <= cal.brake_max_speed_mps
+        counted = 0.0  # the driven slips as the engine controller sees them, summed
+        for left, right in self.axles:
+            s_left, s_right = slips[left], slips[right]
+            for wheel, slip, partner in ((left, s_left, s_right), (right, s_right, s_left)):
+                channel = channels[wheel]
+                other = channels[right if wheel == left else left]
+                if brake_allowed:
+                    targets[wheel] = channel.step(dt, slip, partner, other.active)
+                elif channel.active:
+                    channel.release()
+                if channel.active:
+                    slip = min(slip, partner + cal.brake_target_slip_difference)
+                counted += slip
+        mean = counted / (2.0 * len(self.axles))
+        self.engine_slip = mean
+        self.reduction_pct = self._engine(dt, mean)
+        c = (channels[0].active, channels[1].active, channels[2].active, channels[3].active)
+        return TcsCommand(
+            c,
+            (
+                targets[0] if c[0] else master,
+                targets[1] if c[1] else master,
+                targets[2] if c[2] else master,
+                targets[3] if c[3] else master,
+            ),
+            self.reduction_pct,
+        )
+
+    def _engine(self, dt: float, mean_slip: float) -> float:
+        """The engine controller's torque reduction (%) for the mean driven slip."""
+        cal = self.cal
+        limit = cal.max_reduction_pct
+        target = cal.target_slip + cal.target_slip_per_mps2 * max(0.0, self.acceleration)
+        self.target_slip = target = min(target, cal.max_target_slip)
+        error = mean_slip - target
+        proportional = cal.engine_gain_pct * error
+        integral = self.integral + cal.engine_integral_pct_per_s * error * dt
+        if mean_slip > cal.fast_cut_slip:
+            integral = max(integral, proportional)
+        integral = min(limit, max(0.0, integral))
+        self.integral = integral
+        return min(limit, max(0.0, proportional + integral))
+
+    @property
+    def engine_active(self) -> bool:
+        """True while the TCS asks the engine for a reduction."""
+        return self.reduction_pct > 0.0
