@@ -1,10 +1,13 @@
 """Brake allocation: a desired yaw moment → four wheel pressures (FL, FR, RL, RR), bar.
 
-Oversteer (the moment opposes the rotation): mostly the outer front, some outer rear.
-Understeer (the moment adds to it): mostly the inner rear, some inner front. Each wheel's brake
-force is capped by its friction: μ·Fz for the outer front in oversteer (losing its lateral force
-there helps), μ·Fz·(1 − lateral reserve) elsewhere, so the rear keeps the lateral force it needs.
-What a capped wheel cannot give moves to the other wheel of the same side.
+Oversteer (the moment opposes the rotation): the outer front first (``oversteer_front_share``
+1.0). Braking it costs the front lateral force, which helps: the car yaws less. The outer rear
+comes in only for what the outer front cannot give at its cap (μ·Fz, or the pressure limit):
+its tire is the saturated one in oversteer, and braking it takes lateral force from the axle
+that is already sliding, so it is used last and capped at μ·Fz·(1 − lateral reserve).
+Understeer (the moment adds to it): mostly the inner rear, some inner front, each capped at
+μ·Fz·(1 − lateral reserve). What a capped wheel cannot give moves to the other wheel of the
+same side.
 """
 
 from __future__ import annotations
@@ -72,9 +75,17 @@ def allocate(
     sign = 1.0 if mz > 0 else -1.0
     all_levers = yaw_levers(vehicle, delta)
     levers = [all_levers[front] * sign, all_levers[rear] * sign]
-    caps = [
-        mu * loads[front] * (1.0 if oversteer else 1.0 - cal.lateral_reserve),
-        mu * loads[rear] * (1.0 - cal.lateral_reserve),
+    gains = torque_gains(vehicle)
+    radius = vehicle.wheel_radius_m
+    caps = [  # friction, and the force the pressure limit allows
+        min(
+            mu * loads[front] * (1.0 if oversteer else 1.0 - cal.lateral_reserve),
+            cal.max_pressure_bar * gains[front] / radius,
+        ),
+        min(
+            mu * loads[rear] * (1.0 - cal.lateral_reserve),
+            cal.max_pressure_bar * gains[rear] / radius,
+        ),
     ]
     shares = (share_front, 1.0 - share_front)
     need = abs(mz)
@@ -89,8 +100,6 @@ def allocate(
             forces[k] += extra
             missing -= extra * levers[k]
     pressures = [0.0, 0.0, 0.0, 0.0]
-    gains = torque_gains(vehicle)
-    radius = vehicle.wheel_radius_m
     for wheel, force in zip((front, rear), forces, strict=True):
         pressures[wheel] = min(cal.max_pressure_bar, force * radius / gains[wheel])
     return (pressures[0], pressures[1], pressures[2], pressures[3])

@@ -83,7 +83,18 @@ class Reference:
 
 @dataclass(frozen=True)
 class Controller:
-    cornering_stiffness_scale: float = param(above_below(0.0, 2.0), "-", "LQR model stiffness")
+    """The ESC yaw controller (ecu/control.py) and its LQR design at the friction limit
+    (ecu/gains.py)."""
+
+    cornering_stiffness_scale: float = param(
+        above_below(0.0, 2.0), "-", "LQR design model: both axles' stiffness factor"
+    )
+    limit_rear_stiffness_scale: float = param(
+        between(-0.5, 1.0),
+        "-",
+        "LQR design model: rear-axle stiffness on top of cornering_stiffness_scale, near 0 for "
+        "the rear at its friction limit (the unstable car the feedback must hold)",
+    )
     q_vy: float = param(non_negative, "-", "LQR state weight on vy error")
     q_r: float = param(positive, "-", "LQR state weight on r error")
     r_mz: float = param(positive, "-", "LQR input weight on Mz")
@@ -102,7 +113,11 @@ class Controller:
 
 @dataclass(frozen=True)
 class Allocation:
-    oversteer_front_share: float = param(between(0.0, 1.0), "-", "outer front share")
+    oversteer_front_share: float = param(
+        between(0.0, 1.0),
+        "-",
+        "outer front share in oversteer; 1: the outer rear only beyond the front's friction cap",
+    )
     understeer_rear_share: float = param(between(0.0, 1.0), "-", "inner rear share")
     max_pressure_bar: float = param(positive, "bar")
     build_rate_bar_per_s: float = param(positive, "bar/s")

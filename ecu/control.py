@@ -1,6 +1,18 @@
-"""Yaw-moment controller: LQR tracking of the reference with feedforward, and the
-intervention logic (entry thresholds, deadband, hysteresis) that keeps ordinary driving free of
-braking."""
+"""Yaw-moment controller (ESC): state feedback designed at the friction limit, an optional
+feedforward, and the intervention logic (entry thresholds, deadband, hysteresis) that keeps
+ordinary driving free of braking.
+
+Mz = −(K_vy·e_vy + K_r·e_r) + feedforward_gain·Mz_ff, K = K(vx) from :mod:`ecu.gains` (an
+LQR on the car with its rear axle at the friction limit). e_r is the yaw-rate error beyond the
+deadband; e_vy is the lateral velocity beyond the side-slip bound, vy − vx·tan(clamp(β, ±β_max)):
+the β term acts only once the car slides further than the reference allows, so a side-slip
+estimate that differs from the linear model inside the bound does not make the ESP brake.
+
+The feedforward (the linear model's steady-state moment at the friction bound, which at the
+limit far exceeds what the brakes can give) only adds to the feedback: in its direction and at
+most as much (:func:`bounded_feedforward`), so the feedback alone decides whether and which way
+the ESP brakes.
+"""
 
 from __future__ import annotations
 
@@ -19,6 +31,14 @@ class Command(NamedTuple):
     intervening: bool
     oversteer: bool
     """the moment opposes the car's rotation (True) or adds to it (understeer)"""
+
+
+def bounded_feedforward(feedforward: float, feedback: float) -> float:
+    """The share of ``feedforward`` (N·m) that is added to ``feedback`` (N·m): none against
+    it, at most its magnitude with it (the sum is at most twice the feedback)."""
+    if feedforward * feedback <= 0.0:
+        return 0.0
+    return math.copysign(min(abs(feedforward), abs(feedback)), feedback)
 
 
 class YawController:
@@ -78,8 +98,10 @@ class YawController:
             return Command(0.0, False, False)
         k_vy, k_r = self.schedule.gain(vx)
         e_r = math.copysign(max(abs(error_r) - self._deadband, 0.0), error_r)
-        e_vy = vy - ref.vy_ref
-        mz = -(k_vy * e_vy + k_r * e_r) + cal.feedforward_gain * ref.mz_feedforward
+        bound = ref.beta_max
+        e_vy = vy - vx * math.tan(max(-bound, min(bound, beta)))
+        feedback = -(k_vy * e_vy + k_r * e_r)
+        mz = feedback + bounded_feedforward(cal.feedforward_gain * ref.mz_feedforward, feedback)
         limit = cal.max_yaw_moment_nm
         mz = max(-limit, min(limit, mz))
         return Command(mz, True, mz * r < 0.0)

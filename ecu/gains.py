@@ -1,4 +1,15 @@
-"""Gain-scheduled LQR: K(vx) from scipy's continuous Riccati solver, tabled at start-up.
+"""Gain-scheduled LQR at the friction limit: K(vx) from scipy's continuous Riccati solver,
+tabled at start-up.
+
+The design model is the car the ESP has to hold: the linear bicycle with both axles at
+``cornering_stiffness_scale``·C and the rear axle further scaled by ``limit_rear_stiffness_scale``
+(0: the rear tires at their friction limit, where their force no longer grows with slip angle,
+which is how the car breaks away). That model is unstable (a saddle: det A = −a·Cf/Iz < 0 at
+Cr = 0), so the Riccati solution places a real yaw-rate and side-slip feedback (sedan at 22 m/s:
+K = [−6611, 21645] against [−37, 775] on the stable linear car) instead of nudging the poles of a
+car that is stable anyway. Over the friction estimate the gains are not scheduled: for the
+unstable design model the gain is set by the unstable pole, and R scaled by 1/μ² (Bryson's rule
+for a moment authority ∝ μ) moved K by under 2 % between μ 0.2 and 1.0.
 
 Solving the Riccati equation costs ≈ 0.4 ms, so the ECU solves it once per table speed when it
 starts and interpolates linearly per cycle.
@@ -7,6 +18,7 @@ starts and interpolates linearly per cycle.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -27,6 +39,12 @@ def lqr_gain(
     p = solve_continuous_are(a_m, b_m, np.diag([q_vy, q_r]), np.array([[r_mz]]))
     k = (b_m.T @ p) / r_mz
     return float(k[0, 0]), float(k[0, 1])
+
+
+def design_model(vehicle: NominalVehicle, controller: Controller) -> Bicycle:
+    """The bicycle at the friction limit the LQR is designed on (see the module docstring)."""
+    model = Bicycle.nominal(vehicle, controller.cornering_stiffness_scale)
+    return dataclasses.replace(model, cr=model.cr * controller.limit_rear_stiffness_scale)
 
 
 @dataclass(frozen=True)
@@ -58,7 +76,7 @@ class GainSchedule:
 
 @functools.lru_cache(maxsize=32)
 def _build(vehicle: NominalVehicle, controller: Controller) -> GainSchedule:
-    model = Bicycle.nominal(vehicle, controller.cornering_stiffness_scale)
+    model = design_model(vehicle, controller)
     lo, hi, step = (
         controller.schedule_min_speed_mps,
         controller.schedule_max_speed_mps,

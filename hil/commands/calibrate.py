@@ -8,8 +8,8 @@ import json
 from typing import Any
 
 DESCRIPTION = (
-    "Solve the LQR (scipy.linalg.solve_continuous_are) on the calibration's "
-    "bicycle model over its speed table, or at one speed, and print the gains with the "
+    "Solve the LQR (scipy.linalg.solve_continuous_are) on the calibration's bicycle model at "
+    "the friction limit over its speed table, or at one speed, and print the gains with the "
     "Kalman filter settings."
 )
 
@@ -30,16 +30,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def calibration_report(name: str, speed: float | None = None) -> dict[str, Any]:
     """JSON-ready gain schedule (or the gain at ``speed``) and filter settings."""
     from espsim.ecu.calibration import load_calibration
-    from espsim.ecu.gains import GainSchedule, lqr_gain
-    from espsim.ecu.model import Bicycle
+    from espsim.ecu.gains import GainSchedule, design_model, lqr_gain
 
     cal = load_calibration(name)
     c = cal.controller
     if speed is not None:
         if not speed > 0:
             raise SystemExit(f"espsim calibrate: error: --speed must be > 0 m/s, got {speed:g}")
-        model = Bicycle.nominal(cal.vehicle, c.cornering_stiffness_scale)
-        k = lqr_gain(model, speed, c.q_vy, c.q_r, c.r_mz)
+        k = lqr_gain(design_model(cal.vehicle, c), speed, c.q_vy, c.q_r, c.r_mz)
         schedule = [{"speed_mps": speed, "K": [list(k)]}]
     else:
         table = GainSchedule.build(cal.vehicle, c)
@@ -53,6 +51,7 @@ def calibration_report(name: str, speed: float | None = None) -> dict[str, Any]:
             "Q": [[c.q_vy, 0.0], [0.0, c.q_r]],
             "R": [[c.r_mz]],
             "cornering_stiffness_scale": c.cornering_stiffness_scale,
+            "limit_rear_stiffness_scale": c.limit_rear_stiffness_scale,
         },
         "gain_schedule": schedule,
         "filter": dataclasses.asdict(cal.estimator),
@@ -68,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
     lqr = report["lqr"]
     print(
         f"calibration {report['calibration']}: LQR on the bicycle model with cornering "
-        f"stiffness x {lqr['cornering_stiffness_scale']:g}, "
+        f"stiffness x {lqr['cornering_stiffness_scale']:g} (rear x "
+        f"{lqr['limit_rear_stiffness_scale']:g} more: at the friction limit), "
         f"Q = diag({lqr['Q'][0][0]:g}, {lqr['Q'][1][1]:g}), R = {lqr['R'][0][0]:g}"
     )
     print()

@@ -12,7 +12,7 @@ import pytest
 
 from espsim.dbc.errors import ParameterError
 from espsim.ecu.calibration import CALIBRATION_DIR, available_calibrations, load_calibration
-from espsim.ecu.gains import GainSchedule, lqr_gain
+from espsim.ecu.gains import GainSchedule, design_model, lqr_gain
 from espsim.ecu.model import Bicycle, discretise
 from espsim.hil.cli import main
 
@@ -23,8 +23,22 @@ def test_seed_001_gain() -> None:
     k = lqr_gain(model, 22.0, cal.controller.q_vy, cal.controller.q_r, cal.controller.r_mz)
     assert k[0] == pytest.approx(-89.153, abs=5e-4)
     assert k[1] == pytest.approx(2466.238, abs=5e-4)
-    table = GainSchedule.build(cal.vehicle, cal.controller)
+
+
+@pytest.mark.parametrize("name", available_calibrations())
+def test_the_table_is_the_lqr_on_the_car_at_the_friction_limit(name: str) -> None:
+    cal = load_calibration(name)
+    c = cal.controller
+    model = design_model(cal.vehicle, c)
+    nominal = Bicycle.nominal(cal.vehicle, c.cornering_stiffness_scale)
+    assert model.cr == pytest.approx(nominal.cr * c.limit_rear_stiffness_scale)
+    a, _, _ = model.matrices(22.0)
+    assert max(np.linalg.eigvals(np.array(a)).real) > 0, "the design model is the unstable car"
+    table = GainSchedule.build(cal.vehicle, c)
+    k = lqr_gain(model, 22.0, c.q_vy, c.q_r, c.r_mz)
     assert table.gain(22.0) == pytest.approx(k)  # 22 m/s is a table speed
+    k_linear = lqr_gain(nominal, 22.0, c.q_vy, c.q_r, c.r_mz)
+    assert k[1] > 5 * k_linear[1], "a real yaw-rate feedback, not a nudge of stable poles"
 
 
 @pytest.mark.parametrize("name", available_calibrations())
@@ -36,13 +50,17 @@ def test_schedule_is_finite_monotonic_and_stabilising(name: str) -> None:
     assert all(math.isfinite(k) for pair in table.gains for k in pair)
     k_r = [k for _, k in table.gains]
     assert all(b > a for a, b in itertools.pairwise(k_r)), "yaw-rate gain rises with speed"
-    k_vy = [k for (k, _), v in zip(table.gains, table.speeds_mps, strict=True) if v >= 8.0]
-    assert all(b < a for a, b in itertools.pairwise(k_vy)), "vy gain falls with speed above 8 m/s"
-    model = Bicycle.nominal(cal.vehicle, cal.controller.cornering_stiffness_scale)
-    for v, k in zip(table.speeds_mps, table.gains, strict=True):
-        a, _, b_mz = model.matrices(v)
-        closed = np.array(a) - np.outer(b_mz, k)
-        assert max(np.linalg.eigvals(closed).real) < 0, v
+    assert all(k < 0 for k, _ in table.gains), "side slip beyond the bound: counter moment"
+    c = cal.controller
+    models = (
+        design_model(cal.vehicle, c),
+        Bicycle.nominal(cal.vehicle, c.cornering_stiffness_scale),
+    )
+    for model in models:  # the car at the limit and the same car in its linear range
+        for v, k in zip(table.speeds_mps, table.gains, strict=True):
+            a, _, b_mz = model.matrices(v)
+            closed = np.array(a) - np.outer(b_mz, k)
+            assert max(np.linalg.eigvals(closed).real) < 0, (model, v)
 
 
 def test_schedule_interpolates_and_holds_its_ends() -> None:
@@ -85,12 +103,20 @@ def test_calibration_errors_name_file_key_value(tmp_path: Path) -> None:
         load_calibration(bad)
 
 
+def _article_limit_gain(speed: float) -> tuple[float, float]:
+    c = load_calibration("article").controller
+    return lqr_gain(
+        design_model(load_calibration("article").vehicle, c), speed, c.q_vy, c.q_r, c.r_mz
+    )
+
+
 def test_calibrate_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["calibrate", "--calibration", "article", "--speed", "22", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     [row] = data["gain_schedule"]
     assert row["speed_mps"] == 22.0
-    assert row["K"][0] == pytest.approx([-89.153, 2466.238], abs=5e-4)
+    assert row["K"][0] == pytest.approx(list(_article_limit_gain(22.0)), rel=1e-9)
+    assert data["lqr"]["limit_rear_stiffness_scale"] == 0.0
     assert data["filter"]["kind"] == "kf"
     assert data["filter"]["yaw_rate_noise_rad_s"] == 0.01
     assert main(["calibrate", "--calibration", "article", "--json"]) == 0
@@ -103,4 +129,5 @@ def test_calibrate_table(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["calibrate", "--calibration", "article"]) == 0
     out = capsys.readouterr().out
     row = next(line for line in out.splitlines() if line.split()[:1] == ["22"])
-    assert row.split() == ["22", "-89.153", "2466.238"]
+    k_vy, k_r = _article_limit_gain(22.0)
+    assert row.split() == ["22", f"{k_vy:.3f}", f"{k_r:.3f}"]

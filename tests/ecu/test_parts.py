@@ -56,11 +56,10 @@ def test_reference_model_lags_and_settles_at_the_steady_state() -> None:
 
 def test_allocation_brakes_outer_front_in_oversteer_and_inner_rear_in_understeer() -> None:
     a = CAL.allocation
-    # left turn (r > 0) oversteering: clockwise moment → right (outer) wheels, mostly front
+    # left turn (r > 0) oversteering: clockwise moment → the right (outer) front alone
     p = allocate(-1500.0, True, 0.03, 0.0, 2.0, 0.9, V, a)
     assert p[0] == 0.0 and p[2] == 0.0
-    assert p[1] > 0 and p[3] > 0
-    assert p[1] * V.front_torque_gain_nm_per_bar > 3 * p[3] * V.rear_torque_gain_nm_per_bar
+    assert p[1] > 0 and p[3] == 0.0
     assert brake_yaw_moment(p, 0.03, V) == pytest.approx(-1500.0, rel=1e-6)
     # left turn understeering: counter-clockwise moment → left (inner) wheels, mostly rear
     q = allocate(800.0, False, 0.03, 0.0, 2.0, 0.9, V, a)
