@@ -28,8 +28,11 @@ front wheel-speed projection (issue 14: v_wheel·cos δ instead of v_wheel / cos
 the three steered ESP-on runs (sedan sine with dwell, article lane change and step steer)
 changed log, states and metrics; split-μ braking (straight ahead) did not move. Then the
 reference speed in the ESP function (issue 14 §2): the four ESP-on runs changed log, states and
-metrics, the ESP-off run its log only. A change that moves a frame by one bit, or a state by
-one ulp, fails ``tests/hil/test_golden.py``.
+metrics, the ESP-off run its log only. Then the ESC designed at the friction limit (issue 14
+§3: LQR on the car with its rear axle at the limit, side-slip term beyond the bound, feedforward
+only added to the feedback, oversteer on the outer front first): the four ESP-on runs changed
+log, states and metrics; the ESP-off run did not move. A change that moves a frame by one bit,
+or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
 """
