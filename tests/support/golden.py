@@ -31,8 +31,11 @@ reference speed in the ESP function (issue 14 §2): the four ESP-on runs changed
 metrics, the ESP-off run its log only. Then the ECU as a brake-system ECU (issue 14 §1, §2,
 §4: shared estimators with the kinematic side slip, the ABS in the loop, the arbitration, the
 reference speed's accelerometer offset): every run's log changed (the ESP-off run through the
-side-slip signal), the ESP-on runs also their states and metrics. A change that moves a frame by one bit, or a state by
-one ulp, fails ``tests/hil/test_golden.py``.
+side-slip signal), the ESP-on runs also their states and metrics. Then the ESC designed at the
+friction limit (issue 14 §3: LQR on the car with its rear axle at the limit, side-slip term
+beyond the bound, feedforward only added to the feedback, oversteer on the outer front first):
+the four ESP-on runs changed log, states and metrics. A change that moves a frame by one bit,
+or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
 """
