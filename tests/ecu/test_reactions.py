@@ -19,7 +19,9 @@ from espsim.hil.testing.fault_schedule import Faults
 from espsim.hil.testing.sil import Sil, SilConfig
 from espsim.plant.driver import DriverInput, StepSteer
 
-T_FAIL = 2.3
+T_FAIL = 2.0
+"""s: when the faults start: the article ESC brakes hard then in the sine with dwell (2800 N·m,
+21 bar on the front left since the limit-model ESC of issue 14 §3; at 2.3 s it had released)."""
 INPUTS = {
     "SAS_SteeringAngle": ("U0126", "SAS"),
     "IMU_YawRateAccel": ("U0123", "IMU"),
