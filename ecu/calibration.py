@@ -209,6 +209,7 @@ class Traction:
     a single spinning driven wheel; an optional ``[tcs]`` section (the defaults are the sedan's
     tuning). Slips are ``(v_wheel − v_ref) / max(v_ref, min_reference_speed_mps)``, −."""
 
+    enabled: bool = param(doc="false: the ECU has no TCS (driven wheels may spin)", default=True)
     driven_axle: DrivenAxle = param(
         doc="front, rear or all: the wheels the engine drives", default="front"
     )
@@ -216,7 +217,7 @@ class Traction:
         positive, "m/s", "v_min in the slip's denominator (a launch from standstill)", 0.5
     )
     driver_brake_bar: float = param(
-        non_negative, "bar", "inactive while the master cylinder is above this", 1.0
+        non_negative, "bar", "inactive while the master cylinder is above this", 2.0
     )
     target_slip: float = param(
         between(0.0, 1.0), "-", "the engine holds the mean slip here (at no acceleration)", 0.015

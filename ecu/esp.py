@@ -27,7 +27,9 @@ from espsim.ecu.model import Bicycle
 from espsim.ecu.plausibility import Plausibility
 from espsim.ecu.reference import Target
 from espsim.ecu.speed import wheel_speeds_at_cg
+from espsim.ecu.tcs import TractionControl
 
+Floats4 = tuple[float, float, float, float]
 TIME_SLACK_S = 1e-6
 
 
@@ -121,6 +123,7 @@ class EspFunction:
         self.schedule = self.esc.schedule
         self.controller = self.esc.controller
         self.anti_lock = AntiLockBraking(cal.abs) if cal.abs.enabled else None
+        self.traction = TractionControl(cal.tcs) if cal.tcs.enabled else None
         self.plausibility = Plausibility(cal)
         self._half_track = cal.vehicle.track_width_m / 2.0
         self.dtcs = DtcMemory(cal.diagnostics.confirm_s)
@@ -199,7 +202,9 @@ class EspFunction:
             release=degraded or not self.enabled,
         )
         self.reference = esc.reference
-        anti_lock = self._anti_lock(dt, can_control, speed, wheels, inp)
+        at_cg = self._wheels_at_cg(wheels, yaw)
+        anti_lock = self._anti_lock(dt, can_control, speed, at_cg, inp)
+        traction, tcs_torque = self._traction(dt, can_control, speed, at_cg, inp)
 
         # 5. state machine
         self._update_state(now, inp, degraded, esc.intervening)
@@ -209,11 +214,13 @@ class EspFunction:
             esc.pressures_bar,
             inp.master_cylinder_bar,
             anti_lock,
-            NOTHING,
-            (esc.torque_reduction_pct),
+            traction,
+            esc.torque_reduction_pct,
+            tcs_torque,
         )
         self._controlled = request.controlled
-        self._at_limit = esc.intervening or anti_lock.controlled != NO_WHEEL
+        tcs_active = tcs_torque > 0.0 or traction.controlled != NO_WHEEL
+        self._at_limit = esc.intervening or anti_lock.controlled != NO_WHEEL or tcs_active
         return EspOutputs(
             state=self.state,
             warning_lamp=self.state in (EspState.DEGRADED, EspState.FAULT, EspState.OFF)
@@ -229,6 +236,7 @@ class EspFunction:
             controlled=request.controlled,
             targets_bar=request.targets_bar,
             abs_controlled=anti_lock.controlled,
+            tcs_active=tcs_active,
             mu=mu,
         )
 
@@ -280,33 +288,51 @@ class EspFunction:
         )
         return len(dtcs.active()) > 0
 
+    def _wheels_at_cg(self, wheels: Speeds4 | None, yaw: float | None) -> Floats4 | None:
+        """The four wheel speeds moved to the CG (m/s); None unless all four are valid."""
+        if wheels is None or None in wheels:
+            return None
+        v = wheel_speeds_at_cg(wheels, yaw or 0.0, self._delta, self._half_track)
+        return (v[0], v[1], v[2], v[3])  # type: ignore[return-value]
+
     def _anti_lock(
         self,
         dt: float,
         allowed: bool,
         speed: float,
-        wheels: Speeds4 | None,
+        at_cg: Floats4 | None,
         inp: EspInputs,
     ) -> WheelWish:
-        """The ABS's wish; nothing without ABS, while not allowed, or without a usable wheel
-        speed, pressure or master-cylinder reading."""
+        """The ABS's wish; nothing without ABS, while not allowed, or without usable wheel
+        speeds, pressures or master-cylinder reading."""
         abs_fn = self.anti_lock
         master, pressures = inp.master_cylinder_bar, inp.pressures_bar
-        if (
-            abs_fn is None
-            or not allowed
-            or wheels is None
-            or None in wheels
-            or master is None
-            or pressures is None
-        ):
+        if abs_fn is None or not allowed or at_cg is None or master is None or pressures is None:
             return NOTHING
-        yaw = inp.yaw_rate_rad_s or 0.0
-        at_cg = wheel_speeds_at_cg(wheels, yaw, self._delta, self._half_track)
+        yaw = inp.yaw_rate_rad_s
         ref = self.reference
-        error = None if inp.yaw_rate_rad_s is None or ref is None else yaw - ref.r_ref
-        command = abs_fn.step(dt, tuple(at_cg), speed, master, pressures, error)  # type: ignore[arg-type]
+        error = None if yaw is None or ref is None else yaw - ref.r_ref
+        command = abs_fn.step(dt, at_cg, speed, master, pressures, error)
         return WheelWish(command.controlled, command.targets_bar)
+
+    def _traction(
+        self,
+        dt: float,
+        allowed: bool,
+        speed: float,
+        at_cg: Floats4 | None,
+        inp: EspInputs,
+    ) -> tuple[WheelWish, float]:
+        """The TCS's brake wish and torque reduction (%); nothing without TCS, while not
+        allowed, or without usable wheel speeds (a missing master cylinder reads as the driver
+        off the brake: the TCS then may brake a spinning wheel)."""
+        tcs = self.traction
+        if tcs is None or not allowed or at_cg is None:
+            if tcs is not None:
+                tcs.reset()
+            return NOTHING, 0.0
+        command = tcs.step(dt, at_cg, speed, inp.master_cylinder_bar or 0.0)
+        return WheelWish(command.controlled, command.targets_bar), command.torque_reduction_pct
 
     def _update_state(self, now: float, inp: EspInputs, degraded: bool, intervening: bool) -> None:
         if not self.enabled:

@@ -78,7 +78,8 @@ class VehicleEstimators:
 
     def __init__(self, cal: Calibration, model: Bicycle) -> None:
         self.cal = cal
-        self.speed = ReferenceSpeed(cal.vehicle.track_width_m)
+        driven = {"front": (0, 1), "rear": (2, 3), "all": (0, 1, 2, 3)}[cal.tcs.driven_axle]
+        self.speed = ReferenceSpeed(cal.vehicle.track_width_m, driven=driven)
         self.friction = FrictionEstimate(cal.reference)
         self.filter = make_estimator(cal.vehicle, cal.estimator)
         self.side_slip = (

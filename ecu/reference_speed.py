@@ -13,7 +13,9 @@ plus ax integration"):
   force, a = −min(hypot(ax, ay), ``MAX_DECEL``) (also right for a spinning car, where ax alone
   turns positive). The estimate never goes below 0.
 - No wheel braked (pressure ≤ ``speed.BRAKED_BAR``): the median of the wheels, blended into
-  the prediction (as :class:`~espsim.ecu.speed.SpeedEstimator`).
+  the prediction (as :class:`~espsim.ecu.speed.SpeedEstimator`); with the driven wheels
+  given (``driven``) the mean of the undriven ones, which cannot spin (all driven: the
+  slowest wheel).
 - Any wheel braked now or in the last ``RELEASED_S`` (a wheel just dumped to 0 bar is still
   spinning up): a braked wheel runs slower than the car, and wheels spin back up to it after
   a pressure dump, so the fastest plausible wheel lifts the prediction, but by at most
@@ -89,8 +91,13 @@ ACCEL_FILTER_S = 0.1
 class ReferenceSpeed:
     """The vehicle's reference speed, m/s (body x at the CG); None until wheels were seen."""
 
-    def __init__(self, track_width_m: float, blend: float = 0.3) -> None:
+    def __init__(
+        self, track_width_m: float, blend: float = 0.3, driven: tuple[int, ...] = ()
+    ) -> None:
         self.half_track = track_width_m / 2.0
+        self.driven = driven
+        """indices (FL FR RL RR = 0..3) of the driven wheels: while nothing brakes they may spin,
+        so the free-rolling speed comes from the others (all driven: the slowest wheel)"""
         self.blend = blend
         self.vx: float | None = None
         self._accel = 0.0
@@ -152,7 +159,7 @@ class ReferenceSpeed:
         if not at_cg:
             pass
         elif self._released_s >= RELEASED_S:
-            measured = sorted(free)[len(free) // 2] if len(free) % 2 else _median_even(free)
+            measured = self._free_rolling(free, at_cg)
             v_new = predicted + self.blend * (measured - predicted)
             if self._free_speed is not None and ax is not None:
                 keep = 1.0 - min(1.0, dt / OFFSET_TIME_S)
@@ -194,6 +201,14 @@ class ReferenceSpeed:
             v_new = 0.0
         self.vx = max(0.0, v_new)
         return self.vx
+
+    def _free_rolling(self, free: list[float], at_cg: list[float]) -> float:
+        """The speed of the free-rolling wheels, m/s: the median, or with driven wheels known
+        (and all four valid) the mean of the undriven ones, or the slowest when all are driven."""
+        if self.driven and len(at_cg) == 4:
+            undriven = [v for i, v in enumerate(at_cg) if i not in self.driven]
+            return sum(undriven) / len(undriven) if undriven else min(at_cg)
+        return sorted(free)[len(free) // 2] if len(free) % 2 else _median_even(free)
 
 
 def _median_even(values: list[float]) -> float:

@@ -54,6 +54,10 @@ def driver(s: Scenario, v: Vehicle) -> DriverInput:
 
 SLIP_SPEED_FLOOR_MPS = 0.5
 """m/s: slips divide by the car's speed, but at least this (as the plant's tires do)."""
+SETTLE_S = 0.5
+"""s after the throttle from which the slip is judged (issue 14 §5)."""
+MAX_SLIP = 0.15
+"""the driven wheels' slip allowed after ``SETTLE_S`` (the verdict)."""
 
 
 def launch_metrics(
@@ -70,7 +74,8 @@ def launch_metrics(
     """A launch from ``start_s`` (throttle applied): the driven wheels' slip
     (ω·R − vx)/max(vx, 0.5 m/s) from their reported speeds against the true speed (max and
     mean over the wheels and the run after the start), the mean acceleration over the run and
-    up to ``target_kph`` (m/s², None when not reached), the yaw-rate peak (deg/s, CAN) and the
+    up to ``target_kph`` (m/s², None when not reached), the largest slip from ``SETTLE_S``
+    after the start on (``driven_slip_max_after_0_5s``), the yaw-rate peak (deg/s, CAN) and the
     heading change (deg, truth)."""
     start = first_index(t >= start_s)
     if start is None:
@@ -82,6 +87,8 @@ def launch_metrics(
         for w in driven_kph
     ]
     slip = np.concatenate(slips) if slips else np.zeros(1)
+    settled = wheel_t[after] >= start_s + SETTLE_S
+    late = np.concatenate([x[settled] for x in slips]) if slips and settled.any() else None
     elapsed = float(t[-1] - t[start])
     target = target_kph / KPH_PER_MPS
     reached = first_index((t >= start_s) & (vx >= target))
@@ -91,6 +98,7 @@ def launch_metrics(
     return {
         "driven_slip_max": float(slip.max()),
         "driven_slip_mean": float(slip.mean()),
+        "driven_slip_max_after_0_5s": float(late.max()) if late is not None else None,
         "mean_acceleration_mps2": float(vx[-1] - vx[start]) / elapsed if elapsed > 0 else None,
         "time_to_target_s": to_target,
         "mean_acceleration_to_target_mps2": gain_to_target / to_target if to_target else None,
@@ -118,4 +126,6 @@ def evaluate(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle) ->
         imu_t,
         yaw,
     )
-    return {**result, "driven_wheels": "+".join(driven), "verdict": None}
+    late = result.get("driven_slip_max_after_0_5s")
+    verdict = None if late is None else ("pass" if late <= MAX_SLIP else "fail")
+    return {**result, "driven_wheels": "+".join(driven), "verdict": verdict}

@@ -34,7 +34,8 @@ reference speed's accelerometer offset): every run's log changed (the ESP-off ru
 side-slip signal), the ESP-on runs also their states and metrics. Then the ESC designed at the
 friction limit (issue 14 §3: LQR on the car with its rear axle at the limit, side-slip term
 beyond the bound, feedforward only added to the feedback, oversteer on the outer front first):
-the four ESP-on runs changed log, states and metrics. A change that moves a frame by one bit,
+the four ESP-on runs changed log, states and metrics. Then the TCS in the loop and the
+reference speed from the undriven wheels (issue 14 §5). A change that moves a frame by one bit,
 or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
