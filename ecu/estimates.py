@@ -108,11 +108,13 @@ class VehicleEstimators:
         at_limit: bool,
     ) -> Estimates:
         """One cycle: wheel speeds (m/s), wheel pressures (bar), yaw rate (rad/s), ax and ay
-        (m/s²), road-wheel angle (rad); ``at_limit`` from the last cycle's functions."""
+        (m/s²), road-wheel angle (rad); ``at_limit`` from the last cycle's functions (the side
+        slip's last weight, trusting only the kinematics, also counts as at the limit)."""
         cal = self.cal
         vx = self.speed.step(dt, wheels, pressures, yaw, ax, ay, delta, self.last.vy)
         speed = vx or 0.0
-        mu = self.friction.update(dt, ay, ax, at_limit)
+        sliding = self.side_slip is not None and self.side_slip.weight >= 1.0
+        mu = self.friction.update(dt, ay, ax, at_limit or sliding)
         mz_brake = brake_yaw_moment(pressures or ZERO4, delta, cal.vehicle)
         est = self.filter.step(dt, speed, delta, mz_brake, yaw, ay, mu)
         self.filtered = est

@@ -15,7 +15,10 @@ wrong (too small) once they saturate.
 Blend rule: v̇y = ay − vx·r + k·(vy_lin − vy) with k = ``K_MODEL``·(1 − w). The
 confidence in the kinematics w grows with the use of the friction:
 w = clip((|ay|/(μ·g) − ``W_START``) / (``W_FULL`` − ``W_START``), 0, 1), μ the friction
-estimate; below ``W_START`` of the limit the model holds β (k = 4 /s: it pulls the estimate
+estimate (or, larger of the three, the share of the estimated β in ``SLIDE_START`` …
+``SLIDE_FULL``, or of |vx·r − ay| in ``DRIFT_START`` … ``DRIFT_FULL``: a car whose yaw rate
+no longer matches its lateral acceleration is sliding, whatever μ says); below ``W_START`` of
+the limit the model holds β (k = 4 /s: it pulls the estimate
 onto vy_lin within ≈ 0.25 s), above ``W_FULL`` only the kinematics count. Drift control:
 whenever the car is below ``W_FULL`` of the limit the model pulls the estimate back, so a
 sensor bias builds up only while the car stays at the limit; |β| is limited to ``BETA_MAX``;
@@ -44,6 +47,12 @@ SLIDE_START = math.tan(math.radians(3.0))
 """tan β from which the car is taken as sliding, whatever the friction estimate says."""
 SLIDE_FULL = math.tan(math.radians(5.0))
 """tan β from which only the kinematics count (with ``W_FULL``, the larger weight wins)."""
+DRIFT_START = 1.0
+"""m/s²: |vx·r − ay| (= vx·|β̇|) from which the car is taken as drifting: its yaw rate no longer
+matches the lateral acceleration, as on a road whose friction dropped under a turning car (the
+friction estimate still high, |ay| far below it). Above a bank's g·sin 3° = 0.5 m/s²."""
+DRIFT_FULL = 1.5
+"""m/s²: from here on only the kinematics count."""
 BETA_MAX = math.radians(60.0)
 """rad: the estimate's bound."""
 MIN_SPEED = 3.0
@@ -81,6 +90,8 @@ class SideSlipEstimator:
         w = min(1.0, max(0.0, (abs(ay) / limit - W_START) / (W_FULL - W_START)))
         beta_now = abs(self.vy) / vx
         w = max(w, min(1.0, max(0.0, (beta_now - SLIDE_START) / (SLIDE_FULL - SLIDE_START))))
+        drift = abs(vx * yaw_rate - ay)  # = vx·|β̇|: the car's course and heading part
+        w = max(w, min(1.0, max(0.0, (drift - DRIFT_START) / (DRIFT_FULL - DRIFT_START))))
         self.weight = w
         k = K_MODEL * (1.0 - w)
         vy_lin = self.linear_vy(vx, delta, yaw_rate, ay)

@@ -81,6 +81,9 @@ class MuJumpParams:
     steer_rate_deg_s: float = param(
         positive, "deg/s", "how fast the driver turns the wheel to the angle", 100.0
     )
+    max_side_slip_deg: float = param(
+        positive, "deg", "verdict: the largest |β| after the change (truth)", 5.0
+    )
 
 
 def _can(trace: Trace) -> dict[str, np.ndarray]:
@@ -217,7 +220,9 @@ def _mu_jump_eval(
     imu_t, yaw = trace.signal("IMU_YawRateAccel", "IMU_YawRate")
     _, ay = trace.signal("IMU_YawRateAccel", "IMU_LatAccel")
     result = evaluation.mu_jump(truth.array("t"), truth.array("beta"), imu_t, yaw, ay, p.at_s)
-    return {**result, "verdict": None}
+    worst = result.get("max_side_slip_after_deg")
+    verdict = None if worst is None else ("pass" if worst <= p.max_side_slip_deg else "fail")
+    return {**result, "verdict": verdict}
 
 
 MANEUVERS: dict[str, Maneuver] = {

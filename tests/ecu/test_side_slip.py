@@ -82,12 +82,22 @@ def test_the_linear_model_alone_loses_beta_at_the_limit() -> None:
 @pytest.mark.parametrize("ay", [0.0, 3.0, 9.0])
 def test_weight_rule_and_standstill(ay: float) -> None:
     est = SideSlipEstimator(Bicycle.nominal(load_calibration("sedan").vehicle))
-    est.step(CYCLE_S, 20.0, 0.0, 0.0, ay, mu=1.0)
+    est.step(CYCLE_S, 20.0, 0.0, ay / 20.0, ay, mu=1.0)  # a steady turn: r = ay / vx
     share = ay / 9.81
     expected = min(1.0, max(0.0, (share - 0.5) / 0.3))
     assert est.weight == pytest.approx(expected)
     assert est.step(CYCLE_S, MIN_SPEED * 0.5, 0.1, 0.3, ay) == 0.0
     assert est.vy == 0.0
+
+
+@pytest.mark.parametrize(("drift", "expected"), [(0.5, 0.0), (1.25, 0.5), (3.0, 1.0)])
+def test_a_yaw_rate_that_does_not_match_ay_is_a_drift(drift: float, expected: float) -> None:
+    """|vx·r − ay| (m/s²) in DRIFT_START … DRIFT_FULL (1.0 … 1.5): the car slides although
+    |ay| is far below the friction estimate (the road's friction dropped)."""
+    est = SideSlipEstimator(Bicycle.nominal(load_calibration("sedan").vehicle))
+    ay = 2.0  # 0.2 g on an estimated μ of 1: the μ share alone gives w = 0
+    est.step(CYCLE_S, 20.0, 0.0, (ay + drift) / 20.0, ay, mu=1.0)
+    assert est.weight == pytest.approx(expected)
 
 
 def test_linear_vy_inverts_the_bicycle() -> None:

@@ -70,7 +70,7 @@ def test_the_scenario_is_packaged() -> None:
 
 
 def test_a_friction_drop_under_a_turning_car_takes_its_grip() -> None:
-    m = _run("mu-jump")
+    m = _run("mu-jump", esp=False)  # the plant alone: the ESC would catch the car
     p = load_scenario("mu-jump").params
     assert m["lat_accel_before_mps2"] < p.mu_before * GRAVITY  # type: ignore[operator]
     # after the drop the car slides at the new limit
@@ -83,7 +83,7 @@ def test_without_a_friction_change_the_turn_stays_steady(tmp_path: Path) -> None
     text = load_scenario("mu-jump").path.read_text()
     same = tmp_path / "same.toml"
     same.write_text(text.replace("mu_after = 0.3", "mu_after = 0.9"))
-    m = _run(same)
+    m = _run(same, esp=False)
     grown = m["max_side_slip_after_deg"] - m["side_slip_before_deg"]  # type: ignore[operator]
     assert grown < 1.0
     # coasting, the car slows: its yaw rate never rises above what it was, but for sensor noise
@@ -203,3 +203,12 @@ def test_ramp_and_hold_judges_the_esp_at_the_limit() -> None:
         assert reports[esp]["verdict"] == ("pass" if ok else "fail")
     assert reports[False]["metrics"]["largest_yaw_moment_nm"] == 0.0  # the ESP off: no moment
     assert reports[True]["metrics"]["largest_yaw_moment_nm"] > 0.0
+
+
+def test_with_the_esp_a_friction_drop_under_a_turning_car_is_caught() -> None:
+    """The ECU sees the car drift (its yaw rate no longer matches ay), drops its friction
+    estimate and brakes: the scenario's verdict (|β| ≤ 5° after the change) passes with the ESP
+    and fails without."""
+    on, off = _run("mu-jump"), _run("mu-jump", esp=False)
+    assert on["verdict"] == "pass" and off["verdict"] == "fail"
+    assert on["max_side_slip_after_deg"] < 0.5 * off["max_side_slip_after_deg"]

@@ -21,9 +21,10 @@ TIRE_PEAK_SLIP = 0.2
 
 def _run(scenario: str | Path, vehicle: str = "sedan", mu: float | None = None) -> dict:
     setup = resolve(str(scenario), vehicle, mu=mu)
-    cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, bus="inproc")
+    # the plant alone (ESP off: no TCS), whose physics these tests judge
+    cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, esp=False, bus="inproc")
     report = metrics(cfg, run_lockstep(cfg))
-    assert report["verdict"] is None  # a plant-side manoeuvre: metrics, no pass or fail
+    assert report["verdict"] in ("pass", "fail")  # the driven slip after 0.5 s
     return report["metrics"]
 
 

@@ -35,7 +35,9 @@ side-slip signal), the ESP-on runs also their states and metrics. Then the ESC d
 friction limit (issue 14 §3: LQR on the car with its rear axle at the limit, side-slip term
 beyond the bound, feedforward only added to the feedback, oversteer on the outer front first):
 the four ESP-on runs changed log, states and metrics. Then the TCS in the loop and the
-reference speed from the undriven wheels (issue 14 §5). A change that moves a frame by one bit,
+reference speed from the undriven wheels (issue 14 §5). Then the side slip's drift rule and
+the friction estimate that drops while the car slides (issue 14 §2, mu jump). A change that
+moves a frame by one bit,
 or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
