@@ -230,10 +230,10 @@ class Traction:
         positive, "s", "time constant of the reference speed's derivative", 0.1
     )
     engine_gain_pct: float = param(
-        non_negative, "%", "torque reduction per unit of slip above the target (P)", 600.0
+        non_negative, "%", "torque reduction per unit of slip above the target (P)", 200.0
     )
     engine_integral_pct_per_s: float = param(
-        non_negative, "%/s", "reduction rate per unit of slip error (I)", 6000.0
+        non_negative, "%/s", "reduction rate per unit of slip error (I)", 2000.0
     )
     fast_cut_slip: float = param(
         between(0.0, 1.0), "-", "beyond it the proportional cut is kept (integrator set)", 0.2
@@ -245,6 +245,9 @@ class Traction:
         "brake a driven wheel this far above its axle's other and the car",
         0.1,
     )
+    brake_min_reference_speed_mps: float = param(
+        positive, "m/s", "the brake's slips divide by at least this (near standstill)", 1.0
+    )
     brake_target_slip_difference: float = param(
         between(0.0, 1.0), "-", "the brake holds the spinning wheel this far above the other", 0.02
     )
@@ -252,7 +255,10 @@ class Traction:
         non_negative, "bar", "brake pressure per unit of slip above its target (P)", 20.0
     )
     brake_integral_bar_per_s: float = param(
-        non_negative, "bar/s", "pressure rate per unit of slip error (I)", 100.0
+        non_negative, "bar/s", "pressure rate per unit of slip error (I)", 300.0
+    )
+    brake_release_share: float = param(
+        between(0.0, 1.0), "-", "the integrator releases at this share of its build rate", 0.1
     )
     max_brake_bar: float = param(positive, "bar", "brake target at most", 100.0)
     brake_max_speed_mps: float = param(

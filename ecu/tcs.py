@@ -38,6 +38,9 @@ from espsim.ecu.calibration import Traction
 Flags4 = tuple[bool, bool, bool, bool]
 Floats4 = tuple[float, float, float, float]
 
+UNDRIVEN: dict[str, tuple[int, ...]] = {"front": (2, 3), "rear": (0, 1), "all": ()}
+"""The undriven wheels per ``Traction.driven_axle`` (they roll with the car)."""
+
 AXLES: dict[str, tuple[tuple[int, int], ...]] = {
     "front": ((0, 1),),
     "rear": ((2, 3),),
@@ -85,7 +88,10 @@ class BrakeChannel:
             self.integral = 0.0
         error = difference - cal.brake_target_slip_difference
         limit = cal.max_brake_bar
-        integral = self.integral + cal.brake_integral_bar_per_s * error * dt
+        rate = cal.brake_integral_bar_per_s
+        if error < 0.0:
+            rate *= cal.brake_release_share
+        integral = self.integral + rate * error * dt
         integral = min(limit, max(0.0, integral))
         self.integral = integral
         target = min(limit, max(0.0, cal.brake_gain_bar * error + integral))
@@ -102,6 +108,7 @@ class TractionControl:
     def __init__(self, cal: Traction) -> None:
         self.cal = cal
         self.axles = AXLES[cal.driven_axle]
+        self.undriven = UNDRIVEN[cal.driven_axle]
         self.channels = [BrakeChannel(cal) for _ in range(4)]
         self.integral = 0.0
         """%: the engine controller's integrator."""
@@ -111,6 +118,8 @@ class TractionControl:
         """The wheels' slips of the last cycle, −."""
         self.engine_slip = 0.0
         """The mean driven slip the engine controller saw in the last cycle, −."""
+        self.reference = 0.0
+        """m/s: the speed the slips were taken against in the last cycle."""
         self.last_reference = -1.0
         """m/s: the reference speed of the last cycle (−1: none yet)."""
         self.acceleration = 0.0
@@ -136,6 +145,13 @@ class TractionControl:
         reduction (%)."""
         cal = self.cal
         v_ref = reference_speed_mps
+        undriven = self.undriven
+        if undriven and v_ref <= cal.brake_max_speed_mps:
+            # the reference speed drifts up while the TCS brakes (it then trusts no wheel):
+            # the undriven wheels roll with the car (the brake works only at these speeds)
+            free = sum(wheel_speeds_mps[i] for i in undriven) / len(undriven)
+            v_ref = min(v_ref, free)
+        self.reference = v_ref
         if self.last_reference >= 0.0:
             rate = (v_ref - self.last_reference) / dt
             weight = min(1.0, dt / cal.acceleration_filter_s)
@@ -146,6 +162,10 @@ class TractionControl:
         slips = [(v_fl - v_ref) * scale, (v_fr - v_ref) * scale]
         slips += [(v_rl - v_ref) * scale, (v_rr - v_ref) * scale]
         self.slips = (slips[0], slips[1], slips[2], slips[3])
+        # the brake compares the wheels of an axle over a larger floor: near standstill a few
+        # cm/s between two spinning wheels are noise, not split friction
+        brake_scale = 1.0 / max(v_ref, cal.brake_min_reference_speed_mps)
+        brake_slips = [(v - v_ref) * brake_scale for v in wheel_speeds_mps]
         master = master_cylinder_bar
         if master > cal.driver_brake_bar:
             self.reset()
@@ -155,17 +175,19 @@ class TractionControl:
         brake_allowed = v_ref <= cal.brake_max_speed_mps
         counted = 0.0  # the driven slips as the engine controller sees them, summed
         for left, right in self.axles:
-            s_left, s_right = slips[left], slips[right]
-            for wheel, slip, partner in ((left, s_left, s_right), (right, s_right, s_left)):
+            for wheel, other_wheel in ((left, right), (right, left)):
                 channel = channels[wheel]
-                other = channels[right if wheel == left else left]
+                other = channels[other_wheel]
                 if brake_allowed:
-                    targets[wheel] = channel.step(dt, slip, partner, other.active)
+                    targets[wheel] = channel.step(
+                        dt, brake_slips[wheel], brake_slips[other_wheel], other.active
+                    )
                 elif channel.active:
                     channel.release()
+                slip = slips[wheel]
                 if channel.active:
-                    slip = min(slip, partner + cal.brake_target_slip_difference)
-                counted += slip
+                    slip = min(slip, slips[other_wheel] + cal.brake_target_slip_difference)
+                counted += max(0.0, slip) if channel.active else slip  # braked: no torque back
         mean = counted / (2.0 * len(self.axles))
         self.engine_slip = mean
         self.reduction_pct = self._engine(dt, mean)
