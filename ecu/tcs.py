@@ -1,12 +1,17 @@
 """TCS: traction control on the driven wheels, engine torque and brake. Pure, SI units.
 
-Not yet wired into the ECU node: :class:`TractionControl` takes the wheel speeds and a vehicle
-reference speed (m/s) and the master-cylinder pressure (bar) and returns which wheels it
-brakes, their target pressures (bar; the form of ``PlantSimulation.request``) and the share of
-the driver's engine torque to remove (%, ``ESP_EngineRequest.EngReq_TorqueReduction``).
+Called by ``ecu/esp.py`` (``_traction``): :class:`TractionControl` takes the wheel speeds at
+the CG and the vehicle reference speed (m/s) and the master-cylinder pressure (bar) and returns
+which wheels it brakes, their target pressures (bar) and the share of the driver's engine
+torque to remove (%, ``ESP_EngineRequest.EngReq_TorqueReduction``).
 
 A driven wheel's slip is ``λ = (v_wheel − v_ref) / max(v_ref, v_min)``: finite at a launch from
-standstill, where ``v_ref`` is 0. Thresholds and gains from :class:`~ecu.calibration.Traction`.
+standstill. Below ``brake_max_speed_mps`` ``v_ref`` is at most the undriven wheels' mean: the
+ECU's reference speed trusts no wheel while (and 0.5 s after) the TCS brakes and drifts up on
+the accelerometer (0.12 m/s against 0.08 true in the μ 0.2 launch), which read as negative slip
+and gave all the torque back. The brake compares the wheels of an axle over
+``max(v_ref, brake_min_reference_speed_mps)``. Thresholds and gains from
+:class:`~ecu.calibration.Traction`.
 
 - **Engine**: a PI controller on the driven wheels' mean slip against a target that starts
   at ``target_slip`` (below a slippery tire's peak: past it the wheel spins up within a cycle)
@@ -17,12 +22,13 @@ standstill, where ``v_ref`` is 0. Thresholds and gains from :class:`~ecu.calibra
   proportional cut, so a large spin removes torque at once and the cut stays when the slip
   falls (the integrator then gives it back at its own rate). A wheel the brake controls counts
   in the mean at most at its partner's slip plus the brake's target difference: its excess is
-  the brake's job (split μ), not the engine's.
+  the brake's job (split μ), not the engine's, and a braked wheel below the car counts as 0.
 - **Brake** (one driven wheel spinning, the other gripping: split μ): per driven axle, a wheel
   whose slip exceeds its partner's and the vehicle's by ``brake_entry_slip_difference`` is
   braked by a PI controller on ``λ_wheel − λ_partner`` against
   ``brake_target_slip_difference``, so the open differential passes the torque the spinning
-  wheel cannot to the gripping one (and the engine is not pulled into the limiter). The wheel
+  wheel cannot to the gripping one (and the engine is not pulled into the limiter); the
+  integrator releases at ``brake_release_share`` of its build rate. The wheel
   is released when the controller's pressure is back at 0; no brake above
   ``brake_max_speed_mps``.
 
