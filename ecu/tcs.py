@@ -1,12 +1,17 @@
 """TCS: traction control on the driven wheels, engine torque and brake. Pure, SI units.
 
-Not yet wired into the ECU node: :class:`TractionControl` takes the wheel speeds and a vehicle
-reference speed (m/s) and the master-cylinder pressure (bar) and returns which wheels it
-brakes, their target pressures (bar; the form of ``PlantSimulation.request``) and the share of
-the driver's engine torque to remove (%, ``ESP_EngineRequest.EngReq_TorqueReduction``).
+Called by ``ecu/esp.py`` (``_traction``): :class:`TractionControl` takes the wheel speeds at
+the CG and the vehicle reference speed (m/s) and the master-cylinder pressure (bar) and returns
+which wheels it brakes, their target pressures (bar) and the share of the driver's engine
+torque to remove (%, ``ESP_EngineRequest.EngReq_TorqueReduction``).
 
 A driven wheel's slip is ``λ = (v_wheel − v_ref) / max(v_ref, v_min)``: finite at a launch from
-standstill, where ``v_ref`` is 0. Thresholds and gains from :class:`~ecu.calibration.Traction`.
+standstill. Below ``brake_max_speed_mps`` ``v_ref`` is at most the undriven wheels' mean: the
+ECU's reference speed trusts no wheel while (and 0.5 s after) the TCS brakes and drifts up on
+the accelerometer (0.12 m/s against 0.08 true in the μ 0.2 launch), which read as negative slip
+and gave all the torque back. The brake compares the wheels of an axle over
+``max(v_ref, brake_min_reference_speed_mps)``. Thresholds and gains from
+:class:`~ecu.calibration.Traction`.
 
 - **Engine**: a PI controller on the driven wheels' mean slip against a target that starts
   at ``target_slip`` (below a slippery tire's peak: past it the wheel spins up within a cycle)
@@ -17,12 +22,13 @@ standstill, where ``v_ref`` is 0. Thresholds and gains from :class:`~ecu.calibra
   proportional cut, so a large spin removes torque at once and the cut stays when the slip
   falls (the integrator then gives it back at its own rate). A wheel the brake controls counts
   in the mean at most at its partner's slip plus the brake's target difference: its excess is
-  the brake's job (split μ), not the engine's.
+  the brake's job (split μ), not the engine's, and a braked wheel below the car counts as 0.
 - **Brake** (one driven wheel spinning, the other gripping: split μ): per driven axle, a wheel
   whose slip exceeds its partner's and the vehicle's by ``brake_entry_slip_difference`` is
   braked by a PI controller on ``λ_wheel − λ_partner`` against
   ``brake_target_slip_difference``, so the open differential passes the torque the spinning
-  wheel cannot to the gripping one (and the engine is not pulled into the limiter). The wheel
+  wheel cannot to the gripping one (and the engine is not pulled into the limiter); the
+  integrator releases at ``brake_release_share`` of its build rate. The wheel
   is released when the controller's pressure is back at 0; no brake above
   ``brake_max_speed_mps``.
 
@@ -37,6 +43,9 @@ from espsim.ecu.calibration import Traction
 
 Flags4 = tuple[bool, bool, bool, bool]
 Floats4 = tuple[float, float, float, float]
+
+UNDRIVEN: dict[str, tuple[int, ...]] = {"front": (2, 3), "rear": (0, 1), "all": ()}
+"""The undriven wheels per ``Traction.driven_axle`` (they roll with the car)."""
 
 AXLES: dict[str, tuple[tuple[int, int], ...]] = {
     "front": ((0, 1),),
@@ -85,7 +94,10 @@ class BrakeChannel:
             self.integral = 0.0
         error = difference - cal.brake_target_slip_difference
         limit = cal.max_brake_bar
-        integral = self.integral + cal.brake_integral_bar_per_s * error * dt
+        rate = cal.brake_integral_bar_per_s
+        if error < 0.0:
+            rate *= cal.brake_release_share
+        integral = self.integral + rate * error * dt
         integral = min(limit, max(0.0, integral))
         self.integral = integral
         target = min(limit, max(0.0, cal.brake_gain_bar * error + integral))
@@ -102,6 +114,7 @@ class TractionControl:
     def __init__(self, cal: Traction) -> None:
         self.cal = cal
         self.axles = AXLES[cal.driven_axle]
+        self.undriven = UNDRIVEN[cal.driven_axle]
         self.channels = [BrakeChannel(cal) for _ in range(4)]
         self.integral = 0.0
         """%: the engine controller's integrator."""
@@ -111,6 +124,8 @@ class TractionControl:
         """The wheels' slips of the last cycle, −."""
         self.engine_slip = 0.0
         """The mean driven slip the engine controller saw in the last cycle, −."""
+        self.reference = 0.0
+        """m/s: the speed the slips were taken against in the last cycle."""
         self.last_reference = -1.0
         """m/s: the reference speed of the last cycle (−1: none yet)."""
         self.acceleration = 0.0
@@ -136,6 +151,13 @@ class TractionControl:
         reduction (%)."""
         cal = self.cal
         v_ref = reference_speed_mps
+        undriven = self.undriven
+        if undriven and v_ref <= cal.brake_max_speed_mps:
+            # the reference speed drifts up while the TCS brakes (it then trusts no wheel):
+            # the undriven wheels roll with the car (the brake works only at these speeds)
+            free = sum(wheel_speeds_mps[i] for i in undriven) / len(undriven)
+            v_ref = min(v_ref, free)
+        self.reference = v_ref
         if self.last_reference >= 0.0:
             rate = (v_ref - self.last_reference) / dt
             weight = min(1.0, dt / cal.acceleration_filter_s)
@@ -146,6 +168,10 @@ class TractionControl:
         slips = [(v_fl - v_ref) * scale, (v_fr - v_ref) * scale]
         slips += [(v_rl - v_ref) * scale, (v_rr - v_ref) * scale]
         self.slips = (slips[0], slips[1], slips[2], slips[3])
+        # the brake compares the wheels of an axle over a larger floor: near standstill a few
+        # cm/s between two spinning wheels are noise, not split friction
+        brake_scale = 1.0 / max(v_ref, cal.brake_min_reference_speed_mps)
+        brake_slips = [(v - v_ref) * brake_scale for v in wheel_speeds_mps]
         master = master_cylinder_bar
         if master > cal.driver_brake_bar:
             self.reset()
@@ -155,17 +181,19 @@ class TractionControl:
         brake_allowed = v_ref <= cal.brake_max_speed_mps
         counted = 0.0  # the driven slips as the engine controller sees them, summed
         for left, right in self.axles:
-            s_left, s_right = slips[left], slips[right]
-            for wheel, slip, partner in ((left, s_left, s_right), (right, s_right, s_left)):
+            for wheel, other_wheel in ((left, right), (right, left)):
                 channel = channels[wheel]
-                other = channels[right if wheel == left else left]
+                other = channels[other_wheel]
                 if brake_allowed:
-                    targets[wheel] = channel.step(dt, slip, partner, other.active)
+                    targets[wheel] = channel.step(
+                        dt, brake_slips[wheel], brake_slips[other_wheel], other.active
+                    )
                 elif channel.active:
                     channel.release()
+                slip = slips[wheel]
                 if channel.active:
-                    slip = min(slip, partner + cal.brake_target_slip_difference)
-                counted += slip
+                    slip = min(slip, slips[other_wheel] + cal.brake_target_slip_difference)
+                counted += max(0.0, slip) if channel.active else slip  # braked: no torque back
         mean = counted / (2.0 * len(self.axles))
         self.engine_slip = mean
         self.reduction_pct = self._engine(dt, mean)
