@@ -23,9 +23,17 @@ CASES: list[tuple[str, list[str], tuple[str, ...]]] = [
     # (label, extra arguments, metrics to show)
     ("sine-with-dwell (6.5 A)", [], ("yaw_rate_ratio_1s", "lateral_displacement_m")),
     ("sine-with-dwell-right", ["--scenario", "sine-with-dwell-right"], ("yaw_rate_ratio_1s",)),
-    ("step-steer", ["--scenario", "step-steer"], ("yaw_rate_overshoot_pct", "side_slip_error_max_deg")),
-    ("slowly-increasing-steer", ["--scenario", "slowly-increasing-steer"], ("reference_amplitude_deg", "max_lat_accel_m_s2")),
-    ("double-lane-change", ["--scenario", "double-lane-change"], ("max_lane_excursion_m", "max_lateral_error_m")),
+    ("step-steer", ["--scenario", "step-steer"], ("yaw_rate_overshoot_pct",)),
+    (
+        "slowly-increasing-steer",
+        ["--scenario", "slowly-increasing-steer"],
+        ("reference_amplitude_deg", "max_lat_accel_m_s2"),
+    ),
+    (
+        "double-lane-change",
+        ["--scenario", "double-lane-change"],
+        ("max_lane_excursion_m", "max_lateral_error_m"),
+    ),
     (
         "straight-braking μ 0.9",
         ["--scenario", "straight-braking"],
@@ -120,22 +128,15 @@ def series() -> None:
         "| ESP on, feedforward 0 | ESP on, feedforward 1 |"
     )
     print("|---|---|---|---|---|")
+
+    def on(runs: list[dict], off: dict) -> dict:
+        key = (off["amplitude_a"], off["direction"])
+        return next(r for r in runs if r["esp"] and (r["amplitude_a"], r["direction"]) == key)
+
     runs0, runs1 = results[0.0]["runs"], results[1.0]["runs"]
-    for r0, r1 in zip(runs0, runs1, strict=True):
-        if r0["esp"]:
-            continue
-        on0 = next(
-            r
-            for r in runs0
-            if r["esp"] and r["amplitude_a"] == r0["amplitude_a"] and r["direction"] == r0["direction"]
-        )
-        on1 = next(
-            r
-            for r in runs1
-            if r["esp"] and r["amplitude_a"] == r0["amplitude_a"] and r["direction"] == r0["direction"]
-        )
+    for r0 in (r for r in runs0 if not r["esp"]):
         cells = []
-        for r in (r0, on0, on1):
+        for r in (r0, on(runs0, r0), on(runs1, r0)):
             cells.append(
                 f"{r['yaw_rate_ratio_1s']:.2f} / {r['yaw_rate_ratio_1_75s']:.2f}, "
                 f"{r['lateral_displacement_m']:.2f} m, {r['verdict']}"

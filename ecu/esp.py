@@ -17,7 +17,7 @@ from typing import NamedTuple
 from mypy_extensions import mypyc_attr
 
 from espsim.ecu.abs import AntiLockBraking
-from espsim.ecu.allocation import NO_WHEEL, ZERO4, Flags, Wheels
+from espsim.ecu.allocation import DRIVER_BRAKING_BAR, NO_WHEEL, ZERO4, Flags, Wheels
 from espsim.ecu.arbitration import NOTHING, WheelWish, arbitrate
 from espsim.ecu.calibration import Calibration
 from espsim.ecu.diagnostics import Debounce, DtcMemory
@@ -309,6 +309,8 @@ class EspFunction:
         master, pressures = inp.master_cylinder_bar, inp.pressures_bar
         if abs_fn is None or not allowed or at_cg is None or master is None or pressures is None:
             return NOTHING
+        if master < DRIVER_BRAKING_BAR:
+            master = 0.0  # sensor noise, not the driver: the ABS has nothing to limit
         yaw = inp.yaw_rate_rad_s
         ref = self.reference
         error = None if yaw is None or ref is None else yaw - ref.r_ref

@@ -13,9 +13,11 @@ from espsim.hil.report.metrics import metrics
 from espsim.hil.scenarios.launch import MAX_SLIP
 
 
-def _run(scenario: str, esp: bool) -> dict[str, object]:
+def _run(scenario: str, esp: bool, seed: int = 0) -> dict[str, object]:
     setup = resolve(scenario, "sedan")
-    cfg = RunConfig(setup.scenario, setup.vehicle, setup.calibration, esp=esp, bus="inproc")
+    cfg = RunConfig(
+        setup.scenario, setup.vehicle, setup.calibration, esp=esp, bus="inproc", seed=seed
+    )
     report = metrics(cfg, run_lockstep(cfg))
     return {**report["metrics"], "verdict": report["verdict"]}
 
@@ -30,15 +32,22 @@ def test_the_tcs_launches_faster_than_esp_off(scenario: str) -> None:
     assert off["verdict"] == "fail", off  # ESP off: the wheels spin
 
 
+SEEDS = (0, 1, 2)
+"""sensor-noise seeds: at a standstill launch the wheel-speed noise decides much of the slip"""
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 14 §5 not met: driven slip after 0.5 s 0.20 on mu 0.2 and 0.20 on split mu "
-    "(target 0.15; the 0.1 s engine torque lag against a 1.2 kg m2 wheel without engine "
-    "inertia, and 0.1 km/h wheel-speed noise over the 0.5 m/s slip floor)",
+    reason="issue 14 §5 not met on every seed: driven slip after 0.5 s, seeds 0/1/2, mu 0.2: "
+    "0.20/0.18/1.53 (final 7.8/1.6/5.9 km/h, ESP off 4.2), split mu: 0.14/0.13/0.21 "
+    "(17.1/22.7/16.6 km/h, ESP off 7.5); target 0.15 (the 0.1 s engine torque lag against a "
+    "1.2 kg m2 wheel without engine inertia, and 0.1 km/h wheel-speed noise over the 0.5 m/s "
+    "slip floor)",
 )
 @pytest.mark.parametrize("scenario", ["launch", "launch-split-mu"])
 def test_the_launch_slip_stays_within_the_target(scenario: str) -> None:
-    on = _run(scenario, True)
-    slip = on["driven_slip_max_after_0_5s"]
-    assert isinstance(slip, float) and slip <= MAX_SLIP, on
-    assert on["verdict"] == "pass", on
+    for seed in SEEDS:
+        on = _run(scenario, True, seed)
+        slip = on["driven_slip_max_after_0_5s"]
+        assert isinstance(slip, float) and slip <= MAX_SLIP, (seed, on)
+        assert on["verdict"] == "pass", (seed, on)
