@@ -9,7 +9,14 @@ Per wheel:
 2. ABS *limits* it: on a wheel the ABS controls, the target is the lower of the above (the
    driver's pressure where no other function wants the wheel) and the ABS's target, so no
    function can lock a wheel the ABS holds at its slip limit.
-3. A wheel nobody wants is left to the driver (not controlled, target 0).
+3. While the driver brakes, the ESC's pressure on one wheel of an axle is its yaw moment as
+   a pressure *difference* (the ESC designs it against unbraked wheels): the other wheel of the
+   axle, if the ESC does not want it too, is lowered to ``target − esc`` (at least 0), where
+   ``target`` is the ESC's wheel after the ABS limit. Without this the driver's pressure on both
+   wheels would swallow the moment (``max(master, esc)`` adds only what exceeds the driver);
+   with it the ESC works by releasing the inner wheel, as it must when the ABS already holds
+   the outer one at its slip limit (braking in a turn).
+4. A wheel nobody wants is left to the driver (not controlled, target 0).
 
 Engine: the larger of the ESC's and the TCS's torque reductions.
 """
@@ -38,6 +45,8 @@ class Request(NamedTuple):
 
 
 NOTHING = WheelWish(NO_WHEEL, ZERO4)
+AXLE_PAIRS = ((0, 1), (1, 0), (2, 3), (3, 2))
+"""(wheel, the other wheel of its axle), FL FR RL RR indexes."""
 
 
 def arbitrate(
@@ -74,6 +83,13 @@ def arbitrate(
         if wanted:
             controlled[i] = True
             targets[i] = target
+    if m > 0.0:
+        for i, j in AXLE_PAIRS:
+            if esc_bar[i] > 0.0 and esc_bar[j] <= 0.0:
+                release = max(0.0, targets[i] - esc_bar[i])
+                if not controlled[j] or targets[j] > release:
+                    controlled[j] = True
+                    targets[j] = release
     return Request(
         (controlled[0], controlled[1], controlled[2], controlled[3]),
         (targets[0], targets[1], targets[2], targets[3]),

@@ -197,6 +197,18 @@ class AntiLock:
     yaw_error_high_deg_s: float = param(
         non_negative, "deg/s", "beyond this (towards the braked side) it shrinks", 3.5
     )
+    yaw_heading_budget_deg: float = param(
+        positive, "deg", "split μ: the heading the car may have at the stop (predicted)", 9.0
+    )
+    yaw_heading_margin_deg: float = param(
+        non_negative, "deg", "the difference grows while the prediction is this far below", 1.0
+    )
+    yaw_min_difference_bar: float = param(
+        non_negative, "bar", "the allowed front difference shrinks at most to this", 2.0
+    )
+    reapply_fraction: float = param(
+        between(0.0, 1.0), "-", "after a dump the build starts at this share of the lock", 0.7
+    )
 
 
 DrivenAxle = Literal["front", "rear", "all"]
