@@ -1,5 +1,19 @@
 """``braking-in-turn`` (ISO 7975 style): a steady circle, then the driver brakes with the
-steering wheel held where it was. Plant-side: metrics, no verdict."""
+steering wheel held where it was.
+
+ISO 7975 defines the test and its measures (yaw-rate and lateral-acceleration ratios, the
+heading deviation, at the characteristic time t0 + 1 s), not a pass mark; issue 14 §4 asks that
+the ESP+ABS keep the yaw rate within its bound. The bounds are the reference model's
+(ecu/reference.py) for the held steering, computed plant-side from the vehicle file and the
+road: r_bound(v) = min(|v·δ| / (L + Kus·v²), μ·g/v) — the steady yaw rate the held steering
+asks for at the speed the car has slowed to, no more than the road can carry — and
+|β| ≤ atan(``SIDE_SLIP_GAIN_S2_PER_M``·μ·g). The run passes when, at t0 + ``after_s`` (ISO's
+characteristic time), the true yaw rate exceeds r_bound by at most
+``YAW_RATE_TOLERANCE_DEG_S``, and |β| stays within its bound from the brake until the car is
+slower than ``JUDGED_ABOVE_MPS``: a car that tucks in (turns in under braking), spins, or
+slides with locked wheels fails; one that runs wide (r below the bound) passes. The largest
+excess over r_bound in that time is reported too (``max_yaw_rate_excess_deg_s``: the tuck-in
+transient before the ESC has built its moment)."""
 
 from __future__ import annotations
 
@@ -10,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from espsim.dbc.paramfile import between, non_negative, param, positive
-from espsim.dbc.units import KPH_PER_MPS
+from espsim.dbc.units import GRAVITY, KPH_PER_MPS
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios.evaluation import value_at
 from espsim.hil.scenarios.kind import Maneuver, entry_speed_mps, ramp, road_mu
@@ -19,6 +33,26 @@ from espsim.plant.vehicle import Vehicle
 
 if TYPE_CHECKING:
     from espsim.hil.scenarios.scenario import Scenario
+
+YAW_RATE_TOLERANCE_DEG_S = 4.0
+"""deg/s: how far the yaw rate may exceed its bound (a yaw-rate error an ESC lets pass before
+it intervenes: the sedan calibration enters at 4 deg/s)."""
+SIDE_SLIP_GAIN_S2_PER_M = 0.02
+"""s²/m: c in the side-slip bound atan(c·μ·g) (the sedan's and the article car's reference
+calibration: 10° at μ 0.9)."""
+JUDGED_ABOVE_MPS = 3.0
+"""m/s: the yaw rate is judged while the car is faster than this (μ·g/v grows without bound
+towards the stop)."""
+
+
+def yaw_rate_bound(
+    speed: np.ndarray, delta: float, wheelbase: float, kus: float, mu: float
+) -> np.ndarray:
+    """r_bound = min(|v·δ| / (L + Kus·v²), μ·g/v), rad/s, at each speed ``speed`` (m/s) for
+    the held road-wheel angle ``delta`` (rad)."""
+    v = np.maximum(speed, 1.0)
+    bound: np.ndarray = np.minimum(np.abs(v * delta) / (wheelbase + kus * v * v), mu * GRAVITY / v)
+    return bound
 
 
 @dataclass(frozen=True)
@@ -118,7 +152,28 @@ def _evaluate(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle) -
         p.brake_start_s,
         p.after_s,
     )
-    return {**result, "verdict": None}
+    if "reason" in result:
+        return {**result, "verdict": None}
+    swa = truth.array("swa")
+    delta = math.radians(value_at(t, swa, p.brake_start_s)) / v.body.steering_ratio
+    mu = s.mu if s.mu is not None else v.road.mu
+    speed = np.hypot(vx, vy)
+    judged = (t >= p.brake_start_s) & (speed > JUDGED_ABOVE_MPS)
+    bound = yaw_rate_bound(speed, delta, v.wheelbase_m, v.understeer_gradient, mu)
+    excess = np.degrees(np.abs(r) - bound)[judged]
+    t1 = p.brake_start_s + p.after_s
+    r_bound, r_after = (math.degrees(value_at(t, x, t1)) for x in (bound, np.abs(r)))
+    beta_bound = math.degrees(math.atan(SIDE_SLIP_GAIN_S2_PER_M * mu * GRAVITY))
+    beta_max = float(np.degrees(np.abs(beta[judged]).max())) if judged.any() else 0.0
+    result.update(
+        yaw_rate_bound_after_deg_s=r_bound,
+        yaw_rate_after_deg_s=r_after,
+        max_yaw_rate_excess_deg_s=float(excess.max()) if excess.size else 0.0,
+        side_slip_bound_deg=beta_bound,
+        max_side_slip_braking_deg=beta_max,
+    )
+    good = r_after <= r_bound + YAW_RATE_TOLERANCE_DEG_S and beta_max <= beta_bound
+    return {**result, "verdict": "pass" if good else "fail"}
 
 
 BRAKING_IN_TURN = Maneuver(

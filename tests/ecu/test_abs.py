@@ -10,12 +10,22 @@ against the true vx while the car moves (vx > 0.5 m/s, as the straight-braking e
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import pytest
 
-from espsim.ecu.abs import HOLD, RELEASED, AntiLockBraking
+from espsim.ecu.abs import (
+    DUMP,
+    HOLD,
+    HOLD_AFTER_DUMP,
+    RELEASED,
+    SLOW_BUILD,
+    AbsCommand,
+    AntiLockBraking,
+    WheelChannel,
+)
 from espsim.ecu.calibration import AntiLock, load_calibration
 from espsim.plant import tire_analysis
 from espsim.plant.driver import DriverInput, SplitMu
@@ -43,8 +53,14 @@ def brake(t: float) -> float:
 
 
 def stop(
-    mu: float, speed_kph: float, with_abs: bool, split: tuple[float, float] | None = None
+    mu: float,
+    speed_kph: float,
+    with_abs: bool,
+    split: tuple[float, float] | None = None,
+    yaw_feedback: bool = False,
 ) -> Stop:
+    """``yaw_feedback``: the ABS gets the true yaw rate as its yaw-rate error (the steering
+    is straight, so the reference is 0), as the ESP gives it the measured one."""
     vehicle = load_vehicle("sedan").with_mu(mu)
     friction = SplitMu(*split) if split is not None else (lambda t: None)
     sim = PlantSimulation(
@@ -64,7 +80,10 @@ def stop(
             s.omega[3] * radius,
         )
         if with_abs:
-            command = antilock.step(CYCLE_S, speeds, s.vx, sim.master_cylinder_bar(), sim.pressures)
+            error = s.r if yaw_feedback else None
+            command = antilock.step(
+                CYCLE_S, speeds, s.vx, sim.master_cylinder_bar(), sim.pressures, error
+            )
             sim.request(sim.t, command.controlled, command.targets_bar)
         if (
             sim.t >= SLIP_FROM_S - 1e-9
@@ -97,13 +116,110 @@ def test_straight_braking_stops_near_the_friction_peak(mu: float) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="missed (issue 14 §4): heading 9.5° but 111 m against 74.5 m with ABS off (which spins)",
+    reason='out of reach with the steering held straight (issue 14 §4, README "ABS"): '
+    "heading 9.3° but 107 m against 74.5 m with ABS off (which spins)",
 )
 def test_split_mu_keeps_the_heading_and_stops_shorter() -> None:
     with_abs = stop(0.9, 80.0, True, (0.9, 0.2))
     without = stop(0.9, 80.0, False, (0.9, 0.2))
     assert with_abs.heading_deg <= 10.0, with_abs
     assert with_abs.distance_m < without.distance_m, (with_abs, without)
+
+
+def test_split_mu_with_the_yaw_rate_stops_within_the_heading_budget() -> None:
+    """With the yaw-rate error the front difference follows the predicted heading at the stop."""
+    budget = AntiLock().yaw_heading_budget_deg
+    with_feedback = stop(0.9, 80.0, True, (0.9, 0.2), yaw_feedback=True)
+    assert with_feedback.heading_deg <= budget, with_feedback
+    # it brakes the high-μ side harder than the low side alone could: shorter than μ 0.2
+    assert with_feedback.distance_m < stop(0.2, 80.0, True).distance_m, with_feedback
+
+
+def _constant_difference(difference_bar: float) -> Stop:
+    """Split-μ stop with the front difference fixed (neither growing nor shrinking)."""
+    cal = dataclasses.replace(
+        AntiLock(),
+        yaw_initial_difference_bar=difference_bar,
+        yaw_difference_rate_bar_per_s=0.0,
+    )
+    vehicle = load_vehicle("sedan")
+    sim = PlantSimulation(
+        vehicle, DriverInput("abs", 80.0 / 3.6, 30.0, brake_bar=brake, mu=SplitMu(0.9, 0.2))
+    )
+    radius = vehicle.body.wheel_radius_m
+    antilock = AntiLockBraking(cal)
+    distance = heading = 0.0
+    while sim.t < 30.0 and math.hypot(sim.state.vx, sim.state.vy) > 0.1:
+        s = sim.state
+        speeds = tuple(w * radius for w in s.omega)
+        command = antilock.step(CYCLE_S, speeds, s.vx, sim.master_cylinder_bar(), sim.pressures)  # type: ignore[arg-type]
+        sim.request(sim.t, command.controlled, command.targets_bar)
+        heading = max(heading, abs(math.degrees(s.psi)))
+        x, y = s.x, s.y
+        sim.advance_to(sim.t + CYCLE_S)
+        distance += math.hypot(sim.state.x - x, sim.state.y - y)
+    return Stop(distance, 0.0, heading)
+
+
+def test_with_the_steering_straight_a_shorter_split_mu_stop_costs_the_heading() -> None:
+    """Why the test above fails (README "ABS"): with δ = 0 only the yaw rate's own tire forces
+    hold a brake moment, so the heading grows with ∫Mz ds; a front difference that stops the car
+    within 10° brakes only a little harder than the low side, and one that stops it shorter
+    than ABS off (74.5 m, spinning) turns it far beyond 10°."""
+    without = stop(0.9, 80.0, False, (0.9, 0.2)).distance_m
+    runs = [_constant_difference(d) for d in (8.0, 12.0, 40.0)]
+    for run in runs:
+        assert (run.heading_deg <= 10.0) <= (run.distance_m > without), (run, without)
+    assert runs[0].heading_deg < runs[1].heading_deg  # more difference, more heading
+    assert runs[-1].distance_m < without < runs[0].distance_m
+
+
+def test_the_reapply_steps_back_towards_the_lock_pressure() -> None:
+    channel = WheelChannel(AntiLock())
+    cal = channel.cal
+    channel.step(CYCLE_S, 20.0, 20.0, 100.0, 60.0)
+    channel.step(CYCLE_S, 17.0, 20.0, 100.0, 60.0)  # 15 % slip: dump from 60 bar
+    assert channel.phase == DUMP and channel.lock_bar == pytest.approx(60.0)
+    for speed in (17.0, 17.1, 17.2):  # recovering slowly: hold after the dump
+        channel.step(CYCLE_S, speed, 20.0, 100.0, 30.0)
+    assert channel.phase == HOLD_AFTER_DUMP
+    channel.step(CYCLE_S, 17.3, 20.0, 100.0, 30.0)  # +10 m/s²: re-accelerated beyond +a
+    target = channel.step(CYCLE_S, 17.3, 20.0, 100.0, 30.0)  # and back below it: build
+    assert channel.phase == SLOW_BUILD
+    # the step, then this cycle's slow build on top (20 m/s: the full slow rate)
+    assert target == pytest.approx(
+        cal.reapply_fraction * 60.0 + cal.slow_build_rate_bar_per_s * CYCLE_S
+    )
+
+
+def _split_cycle(antilock: AntiLockBraking, error: float) -> AbsCommand:
+    """One cycle of a split-μ stop at 20 m/s: FR (low μ) held in control at 20 bar, FL free."""
+    speeds = (20.0, 19.4, 20.0, 20.0)  # FR 3 % slip
+    return antilock.step(CYCLE_S, speeds, 20.0, 100.0, (60.0, 20.0, 60.0, 60.0), error)  # type: ignore[arg-type]
+
+
+def test_the_front_difference_shrinks_when_the_predicted_heading_leaves_the_budget() -> None:
+    antilock = AntiLockBraking(AntiLock())
+    antilock.front_right.phase = HOLD  # the low-μ front wheel is under control
+    _split_cycle(antilock, 0.0)
+    start = antilock.yaw_allowed_bar
+    _split_cycle(antilock, 0.0)  # on course: grows
+    assert antilock.yaw_allowed_bar > start
+    grown = antilock.yaw_allowed_bar
+    antilock.heading = math.radians(AntiLock().yaw_heading_budget_deg)  # the budget is spent
+    command = _split_cycle(antilock, math.radians(1.0))  # and it still yaws left, slowly
+    assert antilock.yaw_allowed_bar < grown
+    assert command.targets_bar[0] == pytest.approx(20.0 + antilock.yaw_allowed_bar)
+
+
+def test_a_difference_that_counters_the_yaw_is_not_limited() -> None:
+    antilock = AntiLockBraking(AntiLock())
+    antilock.front_right.phase = HOLD
+    _split_cycle(antilock, 0.0)
+    # the car yaws right (away from the harder-braked left) at 10 deg/s: FL is left alone
+    command = _split_cycle(antilock, math.radians(-10.0))
+    assert command.targets_bar[0] == pytest.approx(100.0)
+    assert not command.controlled[0]
 
 
 def test_a_stable_wheel_stays_with_the_driver() -> None:

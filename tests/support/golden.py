@@ -35,7 +35,12 @@ side-slip signal), the ESP-on runs also their states and metrics. Then the ESC d
 friction limit (issue 14 §3: LQR on the car with its rear axle at the limit, side-slip term
 beyond the bound, feedforward only added to the feedback, oversteer on the outer front first):
 the four ESP-on runs changed log, states and metrics. Then the TCS in the loop and the
-reference speed from the undriven wheels (issue 14 §5). A change that moves a frame by one bit,
+reference speed from the undriven wheels (issue 14 §5). Then the split-μ ABS (issue 14 §4: the
+front difference follows the heading predicted at the stop, the reapply step to 70 % of the
+lock pressure, the ESC's pressure as a difference while the driver brakes; the scenario runs
+14 s instead of 10 so the car that keeps its heading comes to rest): split-μ braking changed
+its frame count, log, states and metrics; the four runs without driver braking did not move.
+A change that moves a frame by one bit,
 or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
 ``python tests/support/golden.py > tests/hil/data/golden_lockstep.json``.
