@@ -292,15 +292,9 @@ def test_lockstep_and_real_time_agree(tmp_path: Path, esp: str) -> None:
 
 @pytest.mark.processes
 @pytest.mark.realtime
-@pytest.mark.xfail(
-    strict=False,
-    reason="issue 14: on the Magic Formula sedan the ESP enters at turn-in on a yaw-rate error "
-    "just over its 4 °/s threshold (the reference has no lag), 70 ms after the begin of steer in "
-    "lockstep but 190 ms in real time, where the inputs arrive a few ms later; the bang-bang "
-    "moment then moves the car 2.6–2.7 m sideways against 2.17 m (seed 5; without the ESP the "
-    "modes agree to 3 mm)",
-)
 def test_with_the_esp_lockstep_and_real_time_move_the_car_alike(tmp_path: Path) -> None:
+    """Since the ESC of issue 14 (feedback at the limit, no bang-bang feedforward) the ESP-on
+    displacement no longer depends on the few ms by which real-time inputs arrive later."""
     a, b = _both_modes(tmp_path)
     assert b["lateral_displacement_m"] == pytest.approx(a["lateral_displacement_m"], abs=0.15)
 
