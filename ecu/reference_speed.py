@@ -26,8 +26,9 @@ plus ax integration"):
   estimate down while braking (they all run below the car): an ax that reads too little
   deceleration drifts it up until the brakes are released; one that reads too much is caught
   by the wheels at ``CATCH_UP``. Only when all four wheels are steady and within
-  ``AGREE_SHARE`` of each other and none locked (lightly braked, as at the end of an ABS
-  stop, they all roll with the car) do they pull an estimate above them down, at ``PULL_DOWN``.
+  ``AGREE_SHARE`` of each other and none locked, and the car decelerates less than
+  ``PULL_DOWN_MAX_DECEL`` (lightly braked, as at the end of an ABS stop, they all roll with the
+  car), do they pull an estimate above them down, at ``PULL_DOWN``.
 - Accelerometer offset: the accelerometer reads the specific force, so on a grade θ it reads
   ``g·sin θ`` more than the car's acceleration along the road (and a bias shifts it the same
   way). While the wheels roll freely the offset is learned as the difference between
@@ -73,6 +74,11 @@ AGREE_SHARE = 0.02
 """four steady wheels within this share of each other roll with the car, braked or not."""
 PULL_DOWN = 2.0
 """m/s²: how fast four agreeing, steady wheels pull an estimate above them down."""
+PULL_DOWN_MAX_DECEL = 0.35 * GRAVITY
+"""m/s²: ... only while the car decelerates less than this (lightly braked wheels roll with the
+car; four wheels that agree under hard braking may all be slipping alike). 0.35 g keeps the
+rule for an ABS stop on μ 0.3 (about 2.9 m/s²; at 0.2 g its over-slip time rose from 0.10 to
+0.19 s) and out of one on a dry road (7–8 m/s²)."""
 RELEASED_S = 0.5
 """s: how long after the last braked wheel the wheels are trusted as rolling freely."""
 OFFSET_TIME_S = 5.0
@@ -185,6 +191,7 @@ class ReferenceSpeed:
             v_new = max(predicted, min(fastest, predicted + CATCH_UP * dt))
             if (
                 len(plausible) == len(at_cg) == 4
+                and abs(a_x) < PULL_DOWN_MAX_DECEL
                 and LOCKED_RATIO * last < fastest < v_new
                 and fastest - min(plausible) <= AGREE_SHARE * fastest
             ):

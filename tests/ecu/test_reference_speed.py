@@ -14,6 +14,7 @@ import math
 import pytest
 from sensed_run import CYCLE_S, sensed_run
 
+from espsim.dbc.units import GRAVITY
 from espsim.ecu.reference_speed import STILL_S, ReferenceSpeed
 from espsim.hil.scenarios.scenario import load_scenario, on_road
 from espsim.plant.driver import DriverInput
@@ -106,3 +107,49 @@ def test_a_spinning_wheel_does_not_lift_the_estimate() -> None:
     for _ in range(50):  # RR, unbraked, jumps to 30 m/s while the others slip below the car
         v = est.step(CYCLE_S, (18.0, 18.0, 18.0, 30.0), braked, 0.0, -3.0, 0.0, 0.0)
     assert v == pytest.approx(20.0 - 50 * CYCLE_S * 3.0, abs=0.05)
+
+
+@pytest.mark.parametrize("grade", [0.08, -0.08])
+def test_the_accelerometer_offset_of_a_grade_is_learned_while_rolling(grade: float) -> None:
+    """On a grade the accelerometer reads g·sin θ beyond the car's acceleration; 2 s of free
+    rolling at constant speed learn it (less the 0.1 m/s² deadband), and braking afterwards
+    predicts with it taken off."""
+    offset = GRAVITY * math.sin(math.atan(grade))
+    est = ReferenceSpeed(1.5)
+    for _ in range(200):  # constant 20 m/s, the accelerometer reads the grade only
+        est.step(CYCLE_S, (20.0, 20.0, 20.0, 20.0), STAND, 0.0, offset, 0.0, 0.0)
+    assert est.offset == pytest.approx(offset - math.copysign(0.1, offset), abs=0.05)
+    braked = (60.0, 60.0, 60.0, 60.0)
+    v = 20.0
+    for _ in range(100):  # 1 s at −5 m/s², wheels 10 % slow (no wheel lifts the estimate)
+        v -= 5.0 * CYCLE_S
+        got = est.step(CYCLE_S, (0.9 * v,) * 4, braked, 0.0, -5.0 + offset, 0.0, 0.0)  # type: ignore[arg-type]
+    assert got == pytest.approx(v, abs=0.15)  # without the offset: 0.78 m/s off
+
+
+def test_four_agreeing_steady_wheels_pull_a_high_estimate_down() -> None:
+    est = ReferenceSpeed(1.5)
+    est.step(CYCLE_S, (3.0, 3.0, 3.0, 3.0), STAND, 0.0, 0.0, 0.0, 0.0)
+    lightly = (3.0, 3.0, 3.0, 3.0)
+    for _ in range(30):  # lightly braked wheels at 2.6 m/s, the accelerometer reading nothing
+        got = est.step(CYCLE_S, (2.6, 2.6, 2.6, 2.6), lightly, 0.0, 0.0, 0.0, 0.0)
+    assert got == pytest.approx(2.6, abs=1e-9)  # 0.4 m/s at 2 m/s² takes 0.2 s
+    hard = ReferenceSpeed(1.5)
+    hard.step(CYCLE_S, (3.0, 3.0, 3.0, 3.0), STAND, 0.0, 0.0, 0.0, 0.0)
+    for _ in range(5):  # the same wheels under hard braking (−5 m/s²): they may all slip alike
+        got = hard.step(CYCLE_S, (2.6, 2.6, 2.6, 2.6), lightly, 0.0, -5.0, 0.0, 0.0)
+    assert got == pytest.approx(3.0 - 5 * CYCLE_S * 5.0, abs=1e-6)  # the prediction, not 2.6
+
+
+def test_with_the_driven_axle_known_the_undriven_wheels_give_the_speed() -> None:
+    """Nothing brakes, the front (driven) wheels spin at 6 m/s over a car at 1 m/s."""
+    est = ReferenceSpeed(1.5, driven=(0, 1))
+    est.step(CYCLE_S, (1.0, 1.0, 1.0, 1.0), STAND, 0.0, 0.0, 0.0, 0.0)
+    for _ in range(100):
+        got = est.step(CYCLE_S, (6.0, 6.0, 1.0, 1.0), STAND, 0.0, 0.0, 0.0, 0.0)
+    assert got == pytest.approx(1.0, abs=0.01)
+    median = ReferenceSpeed(1.5)  # without: the median of the four is 3.5 m/s
+    median.step(CYCLE_S, (1.0, 1.0, 1.0, 1.0), STAND, 0.0, 0.0, 0.0, 0.0)
+    for _ in range(100):
+        got = median.step(CYCLE_S, (6.0, 6.0, 1.0, 1.0), STAND, 0.0, 0.0, 0.0, 0.0)
+    assert got == pytest.approx(3.5, abs=0.01)
