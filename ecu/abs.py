@@ -52,16 +52,15 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from espsim.ecu.allocation import DRIVER_BRAKING_BAR, Flags, Wheels
 from espsim.ecu.calibration import AntiLock
-
-Flags4 = tuple[bool, bool, bool, bool]
-Floats4 = tuple[float, float, float, float]
 
 RELEASED, HOLD, DUMP, HOLD_AFTER_DUMP, FAST_BUILD, SLOW_BUILD = 0, 1, 2, 3, 4, 5
 PHASE_NAMES = ("released", "hold", "dump", "hold-after-dump", "fast-build", "slow-build")
 
-BRAKE_OFF_BAR = 0.5
-"""bar: a master-cylinder pressure below this is the driver off the brake."""
+BRAKE_OFF_BAR = DRIVER_BRAKING_BAR
+"""bar: a master-cylinder pressure below this is the driver off the brake (sensor noise, as
+the arbitration reads it)."""
 DECEL_FILTER_S = 0.2
 """s: time constant of the reference speed's derivative (the deceleration the stop is
 predicted with)."""
@@ -77,8 +76,8 @@ class AbsCommand(NamedTuple):
     """Which wheels the ABS controls (FL FR RL RR) and their target pressures, bar (the
     master-cylinder pressure where not controlled)."""
 
-    controlled: Flags4
-    targets_bar: Floats4
+    controlled: Flags
+    targets_bar: Wheels
 
 
 class WheelChannel:
@@ -204,10 +203,10 @@ class AntiLockBraking:
     def step(
         self,
         dt: float,
-        wheel_speeds_mps: Floats4,
+        wheel_speeds_mps: Wheels,
         reference_speed_mps: float,
         master_bar: float,
-        wheel_pressures_bar: Floats4,
+        wheel_pressures_bar: Wheels,
         yaw_rate_error: float | None = None,
     ) -> AbsCommand:
         """One cycle of ``dt`` s: the wheels the ABS controls and their targets (bar).

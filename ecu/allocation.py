@@ -131,6 +131,12 @@ DRIVER_BRAKING_BAR = 2.0
 the packaged vehicles' 0.5 bar pressure-sensor noise)."""
 
 
+def driver_pressure(master_bar: float | None) -> float:
+    """The driver's brake pressure, bar: the master-cylinder reading, or 0 when it is None (not
+    received) or below :data:`DRIVER_BRAKING_BAR` (sensor noise)."""
+    return master_bar if master_bar is not None and master_bar >= DRIVER_BRAKING_BAR else 0.0
+
+
 def brake_request(own: Wheels, master_bar: float | None) -> tuple[Flags, Wheels]:
     """What the ESP asks of the hydraulic unit: it controls the wheels it brakes (its own
     pressure > 0), each with target max(master-cylinder pressure, its own pressure), so it only
@@ -139,7 +145,7 @@ def brake_request(own: Wheels, master_bar: float | None) -> tuple[Flags, Wheels]
     driver is not braking. Units: bar."""
     if own == ZERO4:
         return NO_WHEEL, ZERO4
-    m = master_bar if master_bar is not None and master_bar >= DRIVER_BRAKING_BAR else 0.0
+    m = driver_pressure(master_bar)
     p0, p1, p2, p3 = own
     return (
         (p0 > 0.0, p1 > 0.0, p2 > 0.0, p3 > 0.0),

@@ -4,7 +4,7 @@ torque request. Pure; pressures in bar (FL FR RL RR), torque reduction in %.
 Per wheel:
 
 1. ESC and TCS *add* pressure: the ESC's own pressure on top of the driver's
-   (``max(master, esc)``, as :func:`~espsim.ecu.allocation.brake_request`), the TCS's target on
+   (``max(master, esc)``: :func:`~espsim.ecu.allocation.brake_request`), the TCS's target on
    a spinning driven wheel; where both want a wheel, the higher target wins.
 2. ABS *limits* it: on a wheel the ABS controls, the target is the lower of the above (the
    driver's pressure where no other function wants the wheel) and the ABS's target, so no
@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from espsim.ecu.allocation import DRIVER_BRAKING_BAR, NO_WHEEL, ZERO4, Flags, Wheels
+from espsim.ecu.allocation import NO_WHEEL, ZERO4, Flags, Wheels, brake_request, driver_pressure
 
 
 class WheelWish(NamedTuple):
@@ -65,15 +65,13 @@ def arbitrate(
     torque = max(esc_torque_pct, tcs_torque_pct)
     if esc_bar == ZERO4 and anti_lock.controlled == NO_WHEEL and traction.controlled == NO_WHEEL:
         return Request(NO_WHEEL, ZERO4, torque)
-    m = master_bar if master_bar is not None and master_bar >= DRIVER_BRAKING_BAR else 0.0
+    m = driver_pressure(master_bar)
+    esc_controlled, esc_targets = brake_request(esc_bar, master_bar)
     controlled = [False, False, False, False]
     targets = [0.0, 0.0, 0.0, 0.0]
     for i in range(4):
-        wanted = False
-        target = m
-        if esc_bar[i] > 0.0:
-            wanted = True
-            target = max(m, esc_bar[i])
+        wanted = esc_controlled[i]
+        target = esc_targets[i] if wanted else m
         if traction.controlled[i]:
             target = max(target, traction.targets_bar[i]) if wanted else traction.targets_bar[i]
             wanted = True

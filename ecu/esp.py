@@ -17,7 +17,7 @@ from typing import NamedTuple
 from mypy_extensions import mypyc_attr
 
 from espsim.ecu.abs import AntiLockBraking
-from espsim.ecu.allocation import DRIVER_BRAKING_BAR, NO_WHEEL, ZERO4, Flags, Wheels
+from espsim.ecu.allocation import NO_WHEEL, ZERO4, Flags, Wheels
 from espsim.ecu.arbitration import NOTHING, WheelWish, arbitrate
 from espsim.ecu.calibration import Calibration
 from espsim.ecu.diagnostics import Debounce, DtcMemory
@@ -26,10 +26,8 @@ from espsim.ecu.estimates import Estimates, Speeds4, VehicleEstimators
 from espsim.ecu.model import Bicycle
 from espsim.ecu.plausibility import Plausibility
 from espsim.ecu.reference import Target
-from espsim.ecu.speed import wheel_speeds_at_cg
 from espsim.ecu.tcs import TractionControl
 
-Floats4 = tuple[float, float, float, float]
 TIME_SLACK_S = 1e-6
 
 
@@ -116,16 +114,12 @@ class EspFunction:
     def __init__(self, calibration: Calibration, enabled: bool = True) -> None:
         cal = self.cal = calibration
         self.enabled = enabled
-        self.model = Bicycle.nominal(cal.vehicle)
-        self.estimators = VehicleEstimators(cal, self.model)
-        self.estimator = self.estimators.filter
-        self.esc = StabilityControl(cal, self.model)
-        self.schedule = self.esc.schedule
-        self.controller = self.esc.controller
+        model = Bicycle.nominal(cal.vehicle)
+        self.estimators = VehicleEstimators(cal, model)
+        self.esc = StabilityControl(cal, model)
         self.anti_lock = AntiLockBraking(cal.abs) if cal.abs.enabled else None
         self.traction = TractionControl(cal.tcs) if cal.tcs.enabled else None
         self.plausibility = Plausibility(cal)
-        self._half_track = cal.vehicle.track_width_m / 2.0
         self.dtcs = DtcMemory(cal.diagnostics.confirm_s)
         self._recovered = Debounce(cal.diagnostics.recovery_debounce_s)
         self._controlled: Flags = NO_WHEEL
@@ -134,22 +128,12 @@ class EspFunction:
         self.state = EspState.INIT if enabled else EspState.OFF
         self._last_now: float | None = None
         self._delta = 0.0
-        self.estimates = self.estimators.last
         self.reference: Target | None = None
 
     @property
     def estimate(self) -> Estimates:
         """The last cycle's estimates (vx, vy, r, β, μ)."""
-        return self.estimates
-
-    @property
-    def mu(self) -> float:
-        return self.estimates.mu
-
-    @property
-    def requested(self) -> Wheels:
-        """The ESC's own pressures, bar."""
-        return self.esc.requested
+        return self.estimators.last
 
     # -- one cycle -------------------------------------------------------------------------
     def step(self, now: float, inp: EspInputs) -> EspOutputs:
@@ -169,12 +153,13 @@ class EspFunction:
         est = self.estimators.step(
             dt, wheels, inp.pressures_bar, yaw, ax, ay, delta, self._at_limit
         )
-        self.estimates = est
         speed = est.vx or 0.0
         mu = est.mu
 
         # 3. plausibility and DTCs
-        degraded = self._diagnose(now, inp, speed, delta, est)
+        p = self.plausibility
+        r_wheels = p.wheel_yaw_rate(wheels, delta, inp.pressures_bar)
+        degraded = self._diagnose(now, inp, speed, delta, r_wheels, est)
 
         # 4. functions
         can_control = (
@@ -184,8 +169,6 @@ class EspFunction:
             and est.vx is not None
             and yaw is not None
         )
-        p = self.plausibility
-        r_wheels = p.wheel_yaw_rate(wheels, delta, inp.pressures_bar)
         esc = self.esc.step(
             now,
             dt,
@@ -202,7 +185,7 @@ class EspFunction:
             release=degraded or not self.enabled,
         )
         self.reference = esc.reference
-        at_cg = self._wheels_at_cg(wheels, yaw)
+        at_cg = self.estimators.speed.wheels_at_cg
         anti_lock = self._anti_lock(dt, can_control, speed, at_cg, inp)
         traction, tcs_torque = self._traction(dt, can_control, speed, at_cg, inp)
 
@@ -242,9 +225,16 @@ class EspFunction:
 
     # -- pieces ----------------------------------------------------------------------------
     def _diagnose(
-        self, now: float, inp: EspInputs, speed: float, delta: float, est: Estimates
+        self,
+        now: float,
+        inp: EspInputs,
+        speed: float,
+        delta: float,
+        r_wheels: float | None,
+        est: Estimates,
     ) -> bool:
-        """Report every DTC condition of this cycle; True while any DTC is active."""
+        """Report every DTC condition of this cycle (``r_wheels``: the wheel-speed yaw rate,
+        rad/s); True while any DTC is active."""
         d = self.cal.diagnostics
         dtcs, p = self.dtcs, self.plausibility
         for key, health in (
@@ -264,7 +254,6 @@ class EspFunction:
             now,
         )
         yaw, ay = inp.yaw_rate_rad_s, inp.lat_accel_mps2
-        r_wheels = p.wheel_yaw_rate(inp.wheel_speeds_mps, delta, inp.pressures_bar)
         dtcs.report(
             "yaw_implausible", p.yaw_implausible(now, speed, yaw, r_wheels, ay, est.nis), now
         )
@@ -288,19 +277,12 @@ class EspFunction:
         )
         return len(dtcs.active()) > 0
 
-    def _wheels_at_cg(self, wheels: Speeds4 | None, yaw: float | None) -> Floats4 | None:
-        """The four wheel speeds moved to the CG (m/s); None unless all four are valid."""
-        if wheels is None or None in wheels:
-            return None
-        v = wheel_speeds_at_cg(wheels, yaw or 0.0, self._delta, self._half_track)
-        return (v[0], v[1], v[2], v[3])  # type: ignore[return-value]
-
     def _anti_lock(
         self,
         dt: float,
         allowed: bool,
         speed: float,
-        at_cg: Floats4 | None,
+        at_cg: Wheels | None,
         inp: EspInputs,
     ) -> WheelWish:
         """The ABS's wish; nothing without ABS, while not allowed, or without usable wheel
@@ -309,8 +291,6 @@ class EspFunction:
         master, pressures = inp.master_cylinder_bar, inp.pressures_bar
         if abs_fn is None or not allowed or at_cg is None or master is None or pressures is None:
             return NOTHING
-        if master < DRIVER_BRAKING_BAR:
-            master = 0.0  # sensor noise, not the driver: the ABS has nothing to limit
         yaw = inp.yaw_rate_rad_s
         ref = self.reference
         error = None if yaw is None or ref is None else yaw - ref.r_ref
@@ -322,7 +302,7 @@ class EspFunction:
         dt: float,
         allowed: bool,
         speed: float,
-        at_cg: Floats4 | None,
+        at_cg: Wheels | None,
         inp: EspInputs,
     ) -> tuple[WheelWish, float]:
         """The TCS's brake wish and torque reduction (%); nothing without TCS, while not

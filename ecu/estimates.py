@@ -19,7 +19,7 @@ from espsim.dbc.units import GRAVITY
 from espsim.ecu.allocation import ZERO4, Wheels, brake_yaw_moment
 from espsim.ecu.calibration import Calibration
 from espsim.ecu.calibration import Reference as ReferenceCal
-from espsim.ecu.estimator import Estimate, make_estimator
+from espsim.ecu.estimator import make_estimator
 from espsim.ecu.model import Bicycle
 from espsim.ecu.reference_speed import ReferenceSpeed
 from espsim.ecu.side_slip import SideSlipEstimator
@@ -85,8 +85,6 @@ class VehicleEstimators:
         self.side_slip = (
             SideSlipEstimator(model) if cal.estimator.side_slip == "kinematic" else None
         )
-        self.filtered = Estimate(0.0, 0.0, 0.0, 0.0, 0.0)
-        """the filter's last estimate"""
         self.last = Estimates(None, 0.0, 0.0, 0.0, cal.reference.mu, 0.0)
 
     def reset(self, vy: float, r: float) -> None:
@@ -117,7 +115,6 @@ class VehicleEstimators:
         mu = self.friction.update(dt, ay, ax, at_limit or sliding)
         mz_brake = brake_yaw_moment(pressures or ZERO4, delta, cal.vehicle)
         est = self.filter.step(dt, speed, delta, mz_brake, yaw, ay, mu)
-        self.filtered = est
         vy, beta = est.vy, est.beta
         if self.side_slip is not None:
             r_meas = est.r if yaw is None else yaw

@@ -111,6 +111,9 @@ class ReferenceSpeed:
         self._released_s = RELEASED_S
         self._wheels: list[float] = []
         """the wheel speeds at the CG of the last cycle, m/s"""
+        self.wheels_at_cg: tuple[float, float, float, float] | None = None
+        """the last cycle's four wheel speeds moved to the CG (FL FR RL RR, m/s); None unless
+        all four were valid (for the functions that judge each wheel's slip against vx)"""
         self.offset = 0.0
         """m/s²: what the accelerometer reads beyond the car's acceleration (grade, bias)"""
         self._free_speed: float | None = None
@@ -147,6 +150,7 @@ class ReferenceSpeed:
                     free.append(v)
         previous_wheels = self._wheels
         self._wheels = at_cg
+        self.wheels_at_cg = (at_cg[0], at_cg[1], at_cg[2], at_cg[3]) if len(at_cg) == 4 else None
         last = self.vx
         if last is None:
             if at_cg:

@@ -39,10 +39,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from espsim.ecu.allocation import Flags, Wheels
 from espsim.ecu.calibration import Traction
-
-Flags4 = tuple[bool, bool, bool, bool]
-Floats4 = tuple[float, float, float, float]
 
 UNDRIVEN: dict[str, tuple[int, ...]] = {"front": (2, 3), "rear": (0, 1), "all": ()}
 """The undriven wheels per ``Traction.driven_axle`` (they roll with the car)."""
@@ -60,8 +58,8 @@ class TcsCommand(NamedTuple):
     master-cylinder pressure where not controlled) and the torque reduction (% of the
     driver's torque, 0: none)."""
 
-    controlled: Flags4
-    targets_bar: Floats4
+    controlled: Flags
+    targets_bar: Wheels
     torque_reduction_pct: float
 
 
@@ -120,7 +118,7 @@ class TractionControl:
         """%: the engine controller's integrator."""
         self.reduction_pct = 0.0
         """%: the torque reduction of the last cycle."""
-        self.slips: Floats4 = (0.0, 0.0, 0.0, 0.0)
+        self.slips: Wheels = (0.0, 0.0, 0.0, 0.0)
         """The wheels' slips of the last cycle, −."""
         self.engine_slip = 0.0
         """The mean driven slip the engine controller saw in the last cycle, −."""
@@ -143,7 +141,7 @@ class TractionControl:
     def step(
         self,
         dt: float,
-        wheel_speeds_mps: Floats4,
+        wheel_speeds_mps: Wheels,
         reference_speed_mps: float,
         master_cylinder_bar: float,
     ) -> TcsCommand:

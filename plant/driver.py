@@ -164,6 +164,17 @@ class MuChange:
         return (mu, mu, mu, mu)
 
 
+def pursuit_steering_deg(
+    alpha: float, distance_m: float, wheelbase_m: float, steering_ratio: float, max_deg: float
+) -> float:
+    """Pure pursuit's steering law: road-wheel angle δ = atan(2·L·sin(α)/d) towards a point at
+    angle ``alpha`` (rad, from the heading) and ``distance_m``; the steering-wheel angle
+    δ × ratio (deg), limited to ±``max_deg``."""
+    delta = math.atan2(2.0 * wheelbase_m * math.sin(alpha), distance_m)
+    angle = math.degrees(delta) * steering_ratio
+    return max(-max_deg, min(max_deg, angle))
+
+
 @dataclass(frozen=True)
 class PathFollower:
     """Pure-pursuit driver: steers towards the point ``preview_s`` ahead on a path y(x).
@@ -185,9 +196,7 @@ class PathFollower:
         x_ahead = s.x + d * math.cos(s.psi)
         target_y = self.path(x_ahead)
         alpha = math.atan2(target_y - s.y, x_ahead - s.x) - s.psi
-        delta = math.atan2(2.0 * self.wheelbase_m * math.sin(alpha), d)
-        angle = math.degrees(delta) * self.steering_ratio
-        return max(-self.max_deg, min(self.max_deg, angle))
+        return pursuit_steering_deg(alpha, d, self.wheelbase_m, self.steering_ratio, self.max_deg)
 
 
 @dataclass(frozen=True)
@@ -211,9 +220,10 @@ class CircleFollower:
         around = math.atan2(s.y - cy, s.x) + sign * d / radius
         tx, ty = radius * math.cos(around), cy + radius * math.sin(around)
         alpha = math.atan2(ty - s.y, tx - s.x) - s.psi
-        delta = math.atan2(2.0 * self.wheelbase_m * math.sin(alpha), math.hypot(tx - s.x, ty - s.y))
-        angle = math.degrees(delta) * self.steering_ratio
-        return max(-self.max_deg, min(self.max_deg, angle))
+        distance = math.hypot(tx - s.x, ty - s.y)
+        return pursuit_steering_deg(
+            alpha, distance, self.wheelbase_m, self.steering_ratio, self.max_deg
+        )
 
 
 @dataclass

@@ -10,6 +10,7 @@ how the driver brakes, and the verdict on what the ABS made of it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -34,24 +35,26 @@ MAX_HEADING_DEG = 10.0
 
 
 @dataclass(frozen=True)
-class SplitMuParams:
-    mu_left: float = param(above_below(0.0, 2.0))
-    mu_right: float = param(above_below(0.0, 2.0))
-    brake_bar: float = param(positive, "bar", "driver's master-cylinder pressure")
-    brake_start_s: float = param(non_negative, "s")
-    brake_ramp_s: float = param(positive, "s", "time to reach the pressure")
-
-
-@dataclass(frozen=True)
 class StraightBrakingParams:
     brake_bar: float = param(positive, "bar", "driver's master-cylinder pressure")
     brake_start_s: float = param(non_negative, "s")
     brake_ramp_s: float = param(positive, "s", "time to reach the pressure")
 
 
+@dataclass(frozen=True)
+class SplitMuParams(StraightBrakingParams):
+    mu_left: float = param(above_below(0.0, 2.0))
+    mu_right: float = param(above_below(0.0, 2.0))
+
+
+def _brake(p: StraightBrakingParams) -> Callable[[float], float]:
+    """The driver's master-cylinder pressure over time, bar."""
+    return ramp(p.brake_bar, p.brake_start_s, p.brake_ramp_s)
+
+
 def _split_driver(s: Scenario, v: Vehicle) -> DriverInput:
     p: SplitMuParams = s.params
-    brake = ramp(p.brake_bar, p.brake_start_s, p.brake_ramp_s)
+    brake = _brake(p)
     return DriverInput(
         s.name, entry_speed_mps(s), s.duration_s, brake_bar=brake, mu=SplitMu(p.mu_left, p.mu_right)
     )
@@ -75,8 +78,7 @@ def _split_eval(s: Scenario, trace: Trace, truth: TruthTrace | None, v: Vehicle)
 
 
 def _braking_driver(s: Scenario, v: Vehicle) -> DriverInput:
-    p: StraightBrakingParams = s.params
-    brake = ramp(p.brake_bar, p.brake_start_s, p.brake_ramp_s)
+    brake = _brake(s.params)
     return DriverInput(s.name, entry_speed_mps(s), s.duration_s, brake_bar=brake, mu=road_mu(s))
 
 
