@@ -22,6 +22,7 @@ from espsim.dbc.paramfile import (
     read_toml,
     resolve,
 )
+from espsim.ecu.plugins import SIDE_SLIP_ESTIMATORS, YAW_CONTROLLERS, check_name
 
 CALIBRATION_DIR = Path(__file__).resolve().parent / "calibrations"
 
@@ -70,8 +71,10 @@ class Estimator:
     lat_accel_noise_m_s2: float = param(positive, "m/s²", "1σ of the lateral accelerometer")
     initial_variance_vy: float = param(positive, "(m/s)²", "P0, vy")
     initial_variance_r: float = param(positive, "(rad/s)²", "P0, r")
-    side_slip: Literal["kinematic", "filter"] = param(
-        doc="side slip from the kinematic/model blend (ecu/side_slip.py) or the filter's vy",
+    side_slip: str = param(
+        check_name(SIDE_SLIP_ESTIMATORS),
+        doc="side slip: kinematic (the kinematic/model blend, ecu/side_slip.py), filter (the "
+        "filter's vy), or a plug-in: an espsim.side_slip_estimators entry point or module:Class",
         default="kinematic",
     )
 
@@ -113,6 +116,18 @@ class Controller:
     entry_side_slip_margin_deg: float = param(non_negative, "deg", "beyond the β bound")
     deadband_yaw_rate_deg_s: float = param(non_negative, "deg/s")
     exit_hold_s: float = param(non_negative, "s", "errors below exit thresholds this long")
+    yaw_controller: str = param(
+        check_name(YAW_CONTROLLERS),
+        doc="lqr (ecu/control.py), pd (seed 001's PD law, ecu/pd.py), or a plug-in: an "
+        "espsim.yaw_controllers entry point or module:Class",
+        default="lqr",
+    )
+    pd_kp_nm_per_rad_s: float = param(
+        non_negative, "N·m/(rad/s)", "pd: moment per yaw-rate error (seed 001: 4500)", 4500.0
+    )
+    pd_kd_nm_per_rad_s2: float = param(
+        non_negative, "N·m/(rad/s²)", "pd: moment per yaw-rate error rate (seed 001: 700)", 700.0
+    )
 
 
 @dataclass(frozen=True)

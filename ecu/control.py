@@ -20,8 +20,10 @@ import math
 from typing import NamedTuple
 
 from espsim.dbc.units import KPH_PER_MPS
+from espsim.ecu.calibration import Calibration
 from espsim.ecu.calibration import Controller as ControllerCal
 from espsim.ecu.gains import GainSchedule
+from espsim.ecu.model import Bicycle
 from espsim.ecu.reference import Target
 
 
@@ -41,23 +43,69 @@ def bounded_feedforward(feedforward: float, feedback: float) -> float:
     return math.copysign(min(abs(feedforward), abs(feedback)), feedback)
 
 
-class YawController:
-    """``step`` once per cycle; keeps the intervention state (hysteresis) between cycles."""
+class Intervention:
+    """When the ESC intervenes: entry on a yaw-rate error or a side slip beyond the bound,
+    exit after both stay inside the exit thresholds for ``exit_hold_s`` (hysteresis); none
+    below ``min_speed_kph`` or while not allowed. Shared by every packaged yaw controller."""
 
-    def __init__(self, cal: ControllerCal, schedule: GainSchedule) -> None:
+    def __init__(self, cal: ControllerCal) -> None:
         self.cal = cal
-        self.schedule = schedule
         self.intervening = False
         self._calm_since: float | None = None
         self._entry = math.radians(cal.entry_yaw_rate_error_deg_s)
         self._exit = math.radians(cal.exit_yaw_rate_error_deg_s)
-        self._deadband = math.radians(cal.deadband_yaw_rate_deg_s)
         self._beta_margin = math.radians(cal.entry_side_slip_margin_deg)
         self._min_speed = cal.min_speed_kph / KPH_PER_MPS
 
     def reset(self) -> None:
         self.intervening = False
         self._calm_since = None
+
+    def update(
+        self,
+        now: float,
+        vx: float,
+        error_r: float,
+        beta_excess: float,
+        allowed: bool,
+        may_enter: bool,
+    ) -> bool:
+        """Whether to intervene this cycle, from the yaw-rate error (rad/s) and how far |β|
+        exceeds its bound (rad)."""
+        if not allowed or vx < self._min_speed:
+            self.reset()
+            return False
+        if not self.intervening:
+            if may_enter and (abs(error_r) > self._entry or beta_excess > self._beta_margin):
+                self.intervening = True
+                self._calm_since = None
+        else:
+            calm = abs(error_r) < self._exit and beta_excess < 0.0
+            if calm:
+                if self._calm_since is None:
+                    self._calm_since = now
+                elif now - self._calm_since >= self.cal.exit_hold_s:
+                    self.reset()
+            else:
+                self._calm_since = None
+        return self.intervening
+
+
+class YawController:
+    """``step`` once per cycle; keeps the intervention state (hysteresis) between cycles."""
+
+    def __init__(self, cal: ControllerCal, schedule: GainSchedule) -> None:
+        self.cal = cal
+        self.schedule = schedule
+        self.logic = Intervention(cal)
+        self._deadband = math.radians(cal.deadband_yaw_rate_deg_s)
+
+    @property
+    def intervening(self) -> bool:
+        return self.logic.intervening
+
+    def reset(self) -> None:
+        self.logic.reset()
 
     def step(
         self,
@@ -77,24 +125,7 @@ class YawController:
         """
         cal = self.cal
         error_r = r - ref.r_ref
-        beta_excess = abs(beta) - ref.beta_max
-        if not allowed or vx < self._min_speed:
-            self.reset()
-            return Command(0.0, False, False)
-        if not self.intervening:
-            if may_enter and (abs(error_r) > self._entry or beta_excess > self._beta_margin):
-                self.intervening = True
-                self._calm_since = None
-        else:
-            calm = abs(error_r) < self._exit and beta_excess < 0.0
-            if calm:
-                if self._calm_since is None:
-                    self._calm_since = now
-                elif now - self._calm_since >= cal.exit_hold_s:
-                    self.reset()
-            else:
-                self._calm_since = None
-        if not self.intervening:
+        if not self.logic.update(now, vx, error_r, abs(beta) - ref.beta_max, allowed, may_enter):
             return Command(0.0, False, False)
         k_vy, k_r = self.schedule.gain(vx)
         e_r = math.copysign(max(abs(error_r) - self._deadband, 0.0), error_r)
@@ -105,3 +136,11 @@ class YawController:
         limit = cal.max_yaw_moment_nm
         mz = max(-limit, min(limit, mz))
         return Command(mz, True, mz * r < 0.0)
+
+
+def lqr_controller(calibration: Calibration, model: Bicycle) -> YawController:
+    """The packaged ``lqr`` yaw controller (``[controller] yaw_controller = "lqr"``): the gain
+    schedule designed from the calibration's ``[controller]``."""
+    return YawController(
+        calibration.controller, GainSchedule.build(calibration.vehicle, calibration.controller)
+    )

@@ -11,9 +11,9 @@ from typing import NamedTuple
 
 from espsim.ecu.allocation import ZERO4, Wheels, allocate, rate_limit
 from espsim.ecu.calibration import Calibration
-from espsim.ecu.control import YawController
-from espsim.ecu.gains import GainSchedule
+from espsim.ecu.interface import YawControl, YawControlFactory
 from espsim.ecu.model import Bicycle
+from espsim.ecu.plugins import YAW_CONTROLLERS, load
 from espsim.ecu.reference import ReferenceModel, Target
 
 
@@ -33,8 +33,8 @@ class StabilityControl:
 
     def __init__(self, cal: Calibration, model: Bicycle) -> None:
         self.cal = cal
-        self.schedule = GainSchedule.build(cal.vehicle, cal.controller)
-        self.controller = YawController(cal.controller, self.schedule)
+        make: YawControlFactory = load(YAW_CONTROLLERS, cal.controller.yaw_controller)
+        self.controller: YawControl = make(cal, model)
         self.reference_model = ReferenceModel(model, cal.reference)
         self.requested: Wheels = ZERO4
         self._release_from: Wheels | None = None

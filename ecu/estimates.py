@@ -7,7 +7,8 @@ friction, the yaw-rate / lateral-velocity filter and the side slip. Pure, SI uni
   uses while a function works at the limit);
 - yaw rate and vy: the calibration's filter (:func:`~espsim.ecu.estimator.make_estimator`);
 - side slip: with ``[estimator] side_slip = "kinematic"`` the kinematic/model blend of
-  :class:`~espsim.ecu.side_slip.SideSlipEstimator`, else the filter's vy.
+  :class:`~espsim.ecu.side_slip.SideSlipEstimator`, with ``"filter"`` the filter's vy, else the
+  plug-in it names (:mod:`espsim.ecu.plugins`).
 """
 
 from __future__ import annotations
@@ -20,9 +21,10 @@ from espsim.ecu.allocation import ZERO4, Wheels, brake_yaw_moment
 from espsim.ecu.calibration import Calibration
 from espsim.ecu.calibration import Reference as ReferenceCal
 from espsim.ecu.estimator import make_estimator
+from espsim.ecu.interface import SideSlipEstimate, SideSlipFactory
 from espsim.ecu.model import Bicycle
+from espsim.ecu.plugins import SIDE_SLIP_ESTIMATORS, load
 from espsim.ecu.reference_speed import ReferenceSpeed
-from espsim.ecu.side_slip import SideSlipEstimator
 
 Speeds4 = tuple[float | None, float | None, float | None, float | None]
 
@@ -82,9 +84,8 @@ class VehicleEstimators:
         self.speed = ReferenceSpeed(cal.vehicle.track_width_m, driven=driven)
         self.friction = FrictionEstimate(cal.reference)
         self.filter = make_estimator(cal.vehicle, cal.estimator)
-        self.side_slip = (
-            SideSlipEstimator(model) if cal.estimator.side_slip == "kinematic" else None
-        )
+        make: SideSlipFactory | None = load(SIDE_SLIP_ESTIMATORS, cal.estimator.side_slip)
+        self.side_slip: SideSlipEstimate | None = None if make is None else make(model)
         self.last = Estimates(None, 0.0, 0.0, 0.0, cal.reference.mu, 0.0)
 
     def reset(self, vy: float, r: float) -> None:

@@ -24,7 +24,9 @@ from espsim.dbc import Codec, MessageState
 from espsim.dbc.spec import MessageSpec
 from espsim.dbc.units import KPH_PER_MPS
 from espsim.ecu.calibration import Calibration
+from espsim.ecu.diagnostics import DtcMemory
 from espsim.ecu.esp import EspFunction, EspInputs, EspOutputs, EspState, InputHealth
+from espsim.ecu.interface import EcuAlgorithm, EcuFactory
 
 log = logging.getLogger(__name__)
 
@@ -52,10 +54,14 @@ class EcuNode:
         enabled: bool = True,
         period_s: float = PERIOD_S,
         sync_on: str | None = None,
+        algorithm: EcuFactory | None = None,
     ) -> None:
         self.bus = bus
         self.codec = codec
-        self.esp = EspFunction(calibration, enabled=enabled)
+        make: EcuFactory = EspFunction if algorithm is None else algorithm
+        self.esp: EcuAlgorithm = make(calibration, enabled=enabled)
+        """The ECU algorithm: espsim's ESP function unless ``algorithm`` (a factory called
+        as ``algorithm(calibration, enabled=...)``, :mod:`espsim.ecu.interface`) is given."""
         self.tx = codec.transmitter()
         self.rx = codec.receiver()
         self.period_s = period_s
@@ -138,15 +144,24 @@ class EcuNode:
     def run_cycle(self, now: float) -> None:
         start = time.perf_counter()
         self.rx.update(now)
-        try:
-            out = self.esp.step(now, self.inputs(now))
-        except Exception as exc:  # a bug must put the ESP in its safe state, not crash the car
-            if self.fault is None:
+        out: EspOutputs | None = None
+        if self.fault is None:
+            try:
+                result = self.esp.step(now, self.inputs(now))
+                if not isinstance(result, EspOutputs):
+                    raise TypeError(
+                        f"the ECU algorithm's step returned {type(result).__name__}, not EspOutputs"
+                    )
+                self.last_output = result
+                self._send_outputs(now, result)
+                out = result
+            except Exception as exc:  # a bug must put the ESP in its safe state, not crash
                 log.exception("ESP cycle failed at t=%.3f s: entering Fault", now)
-            self.fault = f"{type(exc).__name__}: {exc}"
+                self.fault = f"{type(exc).__name__}: {exc}"
+        if out is None:  # Fault latches for the rest of the run: zero requests, lamp on
             out = self._fault_output()
-        self.last_output = out
-        self._send_outputs(now, out)
+            self.last_output = out
+            self._send_outputs(now, out)
         elapsed = time.perf_counter() - start
         self.cycles += 1
         self.cycle_times_s.append(elapsed)
@@ -281,9 +296,15 @@ class EcuNode:
             0.0,
             0.0,
             0.0,
-            len(self.esp.dtcs.active()),
+            0 if self._dtcs is None else len(self._dtcs.active()),
             0.0,
         )
+
+    @property
+    def _dtcs(self) -> DtcMemory | None:
+        """The algorithm's DTC memory, where it has one."""
+        dtcs = getattr(self.esp, "dtcs", None)
+        return dtcs if isinstance(dtcs, DtcMemory) else None
 
     # -- reporting -------------------------------------------------------------------------
     def summary(self) -> dict[str, object]:
@@ -304,7 +325,7 @@ class EcuNode:
             "sent": dict(self.sent),
             "send_errors": self.send_errors,
             "received": self.rx.summary(),
-            "dtcs": self.esp.dtcs.snapshot(),
+            "dtcs": [] if self._dtcs is None else self._dtcs.snapshot(),
             "fault": self.fault,
         }
 

@@ -16,6 +16,7 @@ from typing import Any
 
 from espsim.dbc import Codec
 from espsim.ecu.calibration import Calibration, EstimatorKind, load_calibration
+from espsim.ecu.esp import EspOutputs
 from espsim.hil.loop.lockstep import LockstepRunner, virtual_buses
 from espsim.hil.loop.rig import build_ecu, build_plant
 from espsim.plant.driver import DriverInput, SineWithDwell
@@ -48,8 +49,8 @@ def run_once(kind: EstimatorKind, seconds: float = 6.0) -> dict[str, Any]:
         errors: list[float] = []
         betas: list[float] = []
 
-        def on_cycle(now: float, out: object) -> None:
-            errors.append(math.degrees(ecu.esp.estimate.beta - sim.state.side_slip))
+        def on_cycle(now: float, out: EspOutputs) -> None:  # side_slip_rad: the estimate
+            errors.append(math.degrees(out.side_slip_rad - sim.state.side_slip))
             betas.append(abs(math.degrees(sim.state.side_slip)))
 
         ecu.on_cycle = on_cycle

@@ -25,6 +25,7 @@ from espsim.hil.bench.report import CompiledComparison, LockstepReport, PurePyth
 from espsim.hil.bench.stats import Stats, stats
 from espsim.hil.loop.lockstep import virtual_buses
 from espsim.hil.loop.processes import ESPSIM_COMMAND
+from espsim.hil.loop.rig import DEFAULT_ECU
 from espsim.hil.loop.run import RunConfig, run_lockstep
 from espsim.hil.scenarios.scenario import load_scenario
 from espsim.plant.node import PlantNode
@@ -32,9 +33,13 @@ from espsim.plant.simulation import PlantSimulation
 from espsim.plant.vehicle import load_vehicle
 
 
-def _swd_config(bus: str) -> RunConfig:
+def _swd_config(bus: str, ecu: str = DEFAULT_ECU) -> RunConfig:
     return RunConfig(
-        load_scenario("sine-with-dwell"), load_vehicle("sedan"), load_calibration("sedan"), bus=bus
+        load_scenario("sine-with-dwell"),
+        load_vehicle("sedan"),
+        load_calibration("sedan"),
+        bus=bus,
+        ecu=ecu,
     )
 
 
@@ -132,13 +137,14 @@ def _lockstep_runs(cfg: RunConfig, repeats: int) -> tuple[list[float], list[floa
     return factors, end_to_end, cycles
 
 
-def lockstep(repeats: int) -> LockstepReport:
+def lockstep(repeats: int, ecu: str = DEFAULT_ECU) -> LockstepReport:
     """``repeats`` runs of each lockstep variant (after a warm-up run each), in this order: the
     in-process bus, python-can's virtual bus, filterpy's Kalman filter, direct calls; in a
-    compiled build the pure-Python loop in a child process, else the breakdown here."""
-    factors, end_to_end, cycles = _lockstep_runs(_swd_config("inproc"), repeats)
-    virtual = stats(_lockstep_runs(_swd_config("virtual"), repeats)[0])
-    cfg = _swd_config("inproc")
+    compiled build the pure-Python loop in a child process, else the breakdown here. ``ecu``
+    (a plug-in name) runs in the first three; the direct calls and the breakdown are espsim's."""
+    factors, end_to_end, cycles = _lockstep_runs(_swd_config("inproc", ecu), repeats)
+    virtual = stats(_lockstep_runs(_swd_config("virtual", ecu), repeats)[0])
+    cfg = _swd_config("inproc", ecu)
     estimator = dataclasses.replace(cfg.calibration.estimator, kind="kf-filterpy")
     cfg = dataclasses.replace(
         cfg, calibration=dataclasses.replace(cfg.calibration, estimator=estimator)

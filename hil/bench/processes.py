@@ -34,14 +34,16 @@ class ProcessRun(TypedDict):
     floor_lateness: list[float]
 
 
-def processes(seconds: float, repeats: int = 1) -> ProcessesReport | ProcessesError:
+def processes(
+    seconds: float, repeats: int = 1, ecu: str = "espsim"
+) -> ProcessesReport | ProcessesError:
     """``repeats`` runs of ``espsim run`` in real time; latency, jitter and loss from their
     recorded bus logs (bus-server timestamps), pooled over the runs and per run; the timer
     floor (a 1 ms sleep loop in a process of its own during each run) and each message's
     jitter p99 above the floor's p99 (ms)."""
     runs: list[ProcessRun] = []
     for _ in range(repeats):
-        run = _process_run(seconds)
+        run = _process_run(seconds, ecu)
         if "error" in run:
             return run
         runs.append(run)
@@ -86,7 +88,7 @@ def above_floor(jitter_p99_ms: float | None, floor_p99_ms: float | None) -> floa
     return jitter_p99_ms - floor_p99_ms
 
 
-def _process_run(seconds: float) -> ProcessRun | ProcessesError:
+def _process_run(seconds: float, ecu: str) -> ProcessRun | ProcessesError:
     """One ``espsim run`` with the sleep loop running beside it."""
     from espsim.hil.report.trace import Trace
 
@@ -102,6 +104,8 @@ def _process_run(seconds: float) -> ProcessRun | ProcessesError:
                 str(out_dir),
                 "--json",
                 "--no-plot",
+                "--ecu",
+                ecu,
             ],
             capture_output=True,
             text=True,

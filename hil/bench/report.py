@@ -140,6 +140,8 @@ class Measurements(TypedDict):
     """Everything measured; the build is :func:`espsim.dbc.pure_python.build_info`."""
 
     quick: bool
+    ecu: str
+    """The ECU algorithm of the lockstep and process runs (``espsim bench --ecu``)."""
     build: dict[str, object]
     lockstep: LockstepReport
     processes: ProcessesReport | ProcessesError

@@ -7,6 +7,8 @@ import json
 import sys
 from typing import TYPE_CHECKING, cast
 
+from espsim.hil.commands.options import add_ecu_argument
+
 if TYPE_CHECKING:
     from espsim.hil.bench.report import BenchReport
     from espsim.hil.bench.stats import Stats
@@ -24,16 +26,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``espsim bench``."""
     parser.add_argument("--quick", action="store_true", help="short version (about 1 min)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_ecu_argument(parser)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from espsim.ecu.plugins import ECUS, validate
     from espsim.hil.bench.suite import run_benchmarks
+
+    validate(ECUS, args.ecu)
 
     def progress(name: str) -> None:
         print(f"espsim bench: {name} ...", file=sys.stderr, flush=True)
 
-    report = run_benchmarks(args.quick, progress)
+    report = run_benchmarks(args.quick, progress, args.ecu)
     if args.json:
         print(json.dumps(report, indent=2, default=str))
     else:
@@ -49,6 +55,7 @@ def print_table(r: BenchReport) -> None:
         if build["compiled"]
         else "build: pure Python" + (" (ESPSIM_PURE_PYTHON)" if build["pure_python_forced"] else "")
     )
+    print(f"ECU: {r.get('ecu', 'espsim')}")
     print(f"{'figure':<55} {'measured':>14}  {'target':<20} met")
     for row in r["targets"]:
         v = row["measured"]

@@ -7,7 +7,11 @@ from pathlib import Path
 
 import can.cli
 
-from espsim.hil.commands.options import DEFAULT_CALIBRATION, add_no_esp_argument
+from espsim.hil.commands.options import (
+    DEFAULT_CALIBRATION,
+    add_ecu_argument,
+    add_no_esp_argument,
+)
 
 DESCRIPTION = (
     "Run the ESP ECU's 10 ms task on a python-can bus (vcan0, the espsim bus "
@@ -23,6 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME_OR_FILE",
         help="ECU calibration, packaged name or TOML file (default: %(default)s)",
     )
+    add_ecu_argument(parser)
     add_no_esp_argument(parser, "ESP switched off (state Off)", aliases=("--off",))
     parser.add_argument(
         "--sync-on",
@@ -61,8 +66,8 @@ def run(args: argparse.Namespace) -> int:
     bus = open_bus(args)
     try:
         sync = None if args.sync_on.lower() == "none" else args.sync_on
-        node = build_ecu(calibration, bus, Codec(), esp=not args.no_esp, sync_on=sync)
-        announce(f"espsim ecu ready: calibration {calibration.name}")
+        node = build_ecu(calibration, bus, Codec(), esp=not args.no_esp, sync_on=sync, ecu=args.ecu)
+        announce(f"espsim ecu ready: ECU {args.ecu}, calibration {calibration.name}")
         run_realtime(
             [node],
             args.duration,

@@ -78,3 +78,16 @@ def add_no_esp_argument(
     parser.add_argument("--no-esp", action="store_true", help=help)
     for alias in aliases:
         parser.add_argument(alias, dest="no_esp", action="store_true", help=argparse.SUPPRESS)
+
+
+def add_ecu_argument(parser: argparse.ArgumentParser, *, external: bool = False) -> None:
+    """Add ``--ecu NAME`` (namespace ``ecu``): the ECU algorithm under test, by the plug-in
+    rules of :mod:`espsim.ecu.plugins`; with ``external`` also the value ``external``."""
+    extra = "; external: start none, wait for the user's ECU on the bus" if external else ""
+    parser.add_argument(
+        "--ecu",
+        default="espsim",
+        metavar="NAME",
+        help="the ECU algorithm: espsim (default), pd (seed 001's PD yaw controller), an "
+        f"entry point of the group espsim.ecus, or module:Class{extra} (list: espsim ecus)",
+    )

@@ -13,7 +13,11 @@ if TYPE_CHECKING:
 
 import can.cli
 
-from espsim.hil.commands.options import add_no_esp_argument, add_scenario_arguments
+from espsim.hil.commands.options import (
+    add_ecu_argument,
+    add_no_esp_argument,
+    add_scenario_arguments,
+)
 
 DESCRIPTION = (
     "Run a scenario: by default the bus server, the plant process and the ECU "
@@ -30,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "ESP switched off: in lockstep the ECU runs in state Off, in real time the plant "
         "runs without an ECU process",
     )
+    add_ecu_argument(parser, external=True)
     parser.add_argument(
         "--lockstep", action="store_true", help="one process, stepped clock: fast and deterministic"
     )
@@ -65,7 +70,7 @@ def build_config(args: argparse.Namespace) -> Any:
     from espsim.hil.loop.rig import resolve
     from espsim.hil.loop.run import RunConfig
 
-    setup = resolve(args.scenario, args.vehicle, args.calibration, mu=args.mu)
+    setup = resolve(args.scenario, args.vehicle, args.calibration, mu=args.mu, ecu=args.ecu)
     if args.duration is not None and not args.duration > 0:
         raise ParameterError("--duration", "", f"{args.duration!r} must be > 0 s")
     out: Path = args.out
@@ -76,6 +81,7 @@ def build_config(args: argparse.Namespace) -> Any:
         setup.calibration,
         esp=not args.no_esp,
         seed=args.seed,
+        ecu=setup.ecu,
         duration_s=args.duration,
         log_path=log,
         scenario_ref=args.scenario,
@@ -147,7 +153,8 @@ def print_summary(report: RunReport) -> None:
     w(f"scenario   {report['scenario']} ({report['maneuver']}), {report['mode']}\n")
     w(
         f"vehicle    {report['vehicle']}, mu {report['mu']:g}; ESP "
-        f"{'on, calibration ' + report['calibration'] if report['esp'] else 'off'}\n"
+        f"{'on, calibration ' + report['calibration'] if report['esp'] else 'off'}"
+        f", ECU {report['ecu_algorithm']}\n"
     )
     w(f"verdict    {report['verdict'] or '-'}\n\n")
     for key, value in report["metrics"].items():

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import TYPE_CHECKING
 
-from espsim.hil.commands.options import add_scenario_arguments
+from espsim.hil.commands.options import add_ecu_argument, add_scenario_arguments
 
 if TYPE_CHECKING:
     from espsim.hil.scenarios.series import SeriesReport, SeriesRun
@@ -27,12 +27,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-a", type=float, metavar="K", help="stop at K x A instead of the FMVSS limit"
     )
+    add_ecu_argument(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from espsim.ecu.calibration import load_calibration
+    from espsim.ecu.plugins import ECUS, validate
     from espsim.hil.loop.rig import default_calibration
     from espsim.hil.scenarios.series import run_series
     from espsim.plant.vehicle import load_vehicle
@@ -41,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
     if args.mu is not None:
         vehicle = vehicle.with_mu(args.mu)
     calibration = load_calibration(args.calibration or default_calibration(vehicle, args.vehicle))
-    summary = run_series(vehicle, calibration, max_a=args.max_a, seed=args.seed)
+    validate(ECUS, args.ecu)
+    summary = run_series(vehicle, calibration, max_a=args.max_a, seed=args.seed, ecu=args.ecu)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -52,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
 def print_table(summary: SeriesReport) -> None:
     print(
         f"{summary['vehicle']}, mu {summary['mu']:g}, calibration {summary['calibration']}, "
+        f"ECU {summary['ecu_algorithm']}, "
         f"A = {summary['reference_amplitude_deg']:.1f} deg"
     )
     print()

@@ -29,6 +29,7 @@ import can
 from espsim.dbc import Codec
 from espsim.dbc.errors import EspsimError
 from espsim.hil.bus.opening import low_latency
+from espsim.hil.loop.rig import DEFAULT_ECU
 from espsim.hil.loop.run import RunConfig, RunResult
 from espsim.hil.report.recorder import Recorder, open_log
 from espsim.hil.report.trace import Trace, TruthTrace
@@ -61,7 +62,9 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child
 class Child:
     """One supervised process: its command, its stdout lines, its stderr in a file."""
 
-    def __init__(self, name: str, args: list[str], work: Path) -> None:
+    def __init__(
+        self, name: str, args: list[str], work: Path, env: dict[str, str] | None = None
+    ) -> None:
         self.name = name
         self.stderr_path = work / f"{name}.stderr.txt"
         # appended: a restarted process keeps what the killed one wrote
@@ -74,6 +77,7 @@ class Child:
             stdin=subprocess.DEVNULL,
             text=True,
             preexec_fn=_die_with_parent,
+            env=env,
         )
 
     def line_waiter(self, prefix: str) -> threading.Event:
@@ -186,17 +190,36 @@ def plant_arguments(
 
 
 def ecu_arguments(
-    calibration: str, bus: dict[str, Any], *, off: bool = False, summary: Path | None = None
+    calibration: str,
+    bus: dict[str, Any],
+    *,
+    off: bool = False,
+    summary: Path | None = None,
+    ecu: str = DEFAULT_ECU,
 ) -> list[str]:
     """``espsim ecu`` arguments of a run's ECU process."""
     return [
         "ecu",
         "--calibration",
         calibration,
+        *(["--ecu", ecu] if ecu != DEFAULT_ECU else []),
         *(["--off"] if off else []),
         *(["--summary", str(summary)] if summary is not None else []),
         *bus_arguments(bus),
     ]
+
+
+def plugin_environment(ecu: str) -> dict[str, str] | None:
+    """The environment of an ECU process that loads ``module:Class``: this process's
+    ``sys.path`` appended to ``PYTHONPATH``, so the child finds the module where this process
+    found it (a test's module, say). None (inherit) for other names."""
+    if ":" not in ecu:
+        return None
+    env = dict(os.environ)
+    paths = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    paths += [p for p in sys.path if p and os.path.isdir(p) and p not in paths]
+    env["PYTHONPATH"] = os.pathsep.join(paths)
+    return env
 
 
 def bus_arguments(config: dict[str, Any]) -> list[str]:
@@ -293,8 +316,14 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                 if cfg.esp:  # the plant starts its scenario on the ECU's first brake request
                     ecu = Child(
                         "ecu",
-                        ecu_arguments(cfg.calibration_source, bus, summary=work / "ecu.json"),
+                        ecu_arguments(
+                            cfg.calibration_source,
+                            bus,
+                            summary=work / "ecu.json",
+                            ecu=cfg.ecu_name,
+                        ),
                         work,
+                        env=plugin_environment(cfg.ecu_name),
                     )
                     children.append(ecu)
                     ecu.wait_line("espsim ecu ready")

@@ -22,6 +22,10 @@ import can
 from espsim.dbc import Codec
 from espsim.dbc.errors import ParameterError
 from espsim.ecu.calibration import Calibration, available_calibrations, load_calibration
+from espsim.ecu.plugins import ECUS, PluginError
+from espsim.ecu.plugins import load as load_plugin
+from espsim.ecu.plugins import reference as plugin_reference
+from espsim.ecu.plugins import validate as validate_plugin
 from espsim.hil.bus.gateway import Gateway, Rule, Source
 from espsim.hil.loop.lockstep import LockstepRunner, Node, open_lockstep_bus, unique_channel
 from espsim.hil.report.recorder import Recorder
@@ -33,7 +37,13 @@ from espsim.plant.simulation import PlantSimulation
 from espsim.plant.vehicle import Vehicle, load_vehicle
 
 if TYPE_CHECKING:  # the ECU (numpy, scipy: 0.3 s) only where one is built, not for espsim plant
+    from espsim.ecu.interface import EcuFactory
     from espsim.ecu.node import EcuNode
+
+DEFAULT_ECU = "espsim"
+"""The ECU algorithm of every runner when none is named: espsim's own ESP."""
+EXTERNAL_ECU = "external"
+"""``--ecu external``: espsim starts no ECU; one the user started on the bus is the ECU."""
 
 
 def default_calibration(vehicle: Vehicle, source: str | None = None) -> str:
@@ -64,6 +74,14 @@ class Setup:
     """Seeds every sensor's noise."""
     driver: DriverInput | None = None
     """Driver inputs instead of the scenario's own."""
+    ecu: str | EcuFactory = DEFAULT_ECU
+    """The ECU algorithm: a name (:mod:`espsim.ecu.plugins`: packaged, entry point or
+    ``module:Class``) or the factory itself."""
+
+    @property
+    def ecu_name(self) -> str:
+        """How the ECU algorithm is named in reports and for child processes."""
+        return self.ecu if isinstance(self.ecu, str) else plugin_reference(self.ecu)
 
     def make_driver(self) -> DriverInput:
         return self.driver if self.driver is not None else self.scenario.driver(self.vehicle)
@@ -78,6 +96,7 @@ def resolve(
     esp: bool = True,
     seed: int = 0,
     driver: DriverInput | None = None,
+    ecu: str | EcuFactory = DEFAULT_ECU,
 ) -> Setup:
     """A :class:`Setup` from names, files or objects. The road friction is ``mu`` over the
     scenario's over the vehicle's own; the calibration defaults to the vehicle's name."""
@@ -89,7 +108,9 @@ def resolve(
     scenario, vehicle = on_road(scenario, vehicle, mu)
     if not isinstance(calibration, Calibration):
         calibration = load_calibration(calibration or default_calibration(vehicle, source))
-    return Setup(scenario, vehicle, calibration, esp=esp, seed=seed, driver=driver)
+    if ecu != EXTERNAL_ECU:
+        validate_plugin(ECUS, ecu)  # a clear error now, before any process starts
+    return Setup(scenario, vehicle, calibration, esp=esp, seed=seed, driver=driver, ecu=ecu)
 
 
 @dataclass
@@ -136,11 +157,18 @@ def build_ecu(
     *,
     esp: bool = True,
     sync_on: str | None = None,
+    ecu: str | EcuFactory = DEFAULT_ECU,
 ) -> EcuNode:
-    """The ECU node on ``bus``: espsim's ESP function with ``calibration``."""
+    """The ECU node on ``bus``: the ECU algorithm ``ecu`` (espsim's ESP function by default)
+    with ``calibration``."""
     from espsim.ecu.node import EcuNode
 
-    return EcuNode(bus, codec, calibration, enabled=esp, sync_on=sync_on)
+    factory = load_plugin(ECUS, ecu)
+    try:
+        return EcuNode(bus, codec, calibration, enabled=esp, sync_on=sync_on, algorithm=factory)
+    except Exception as exc:
+        name = ecu if isinstance(ecu, str) else repr(ecu)
+        raise PluginError(f"ECU {name!r} failed to start: {type(exc).__name__}: {exc}") from exc
 
 
 class LockstepRig:
@@ -190,7 +218,7 @@ class LockstepRig:
         self.sim = plant.sim
         self.plant = plant.node
         self.truth = plant.truth
-        self.ecu = build_ecu(setup.calibration, ecu_bus, self.codec, esp=setup.esp)
+        self.ecu = build_ecu(setup.calibration, ecu_bus, self.codec, esp=setup.esp, ecu=setup.ecu)
         self.recorder = Recorder(probe, self.trace, writer) if probe is not None else None
         nodes: list[Node] = [self.plant]
         if self.gateway is not None:

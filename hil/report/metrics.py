@@ -47,6 +47,8 @@ class _RunReport(TypedDict):
     vehicle: str
     mu: float
     calibration: str
+    ecu_algorithm: str
+    """The ECU under test: ``espsim``, ``pd``, a plug-in's name or ``external``."""
     esp: bool
     seed: int
     metrics: dict[str, Any]
@@ -93,6 +95,7 @@ def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
         "vehicle": cfg.vehicle.name,
         "mu": cfg.vehicle.road.mu if cfg.scenario.mu is None else cfg.scenario.mu,
         "calibration": cfg.calibration.name,
+        "ecu_algorithm": cfg.ecu_name,
         "esp": cfg.esp,
         "seed": cfg.seed,
         "metrics": _finite(evaluation),

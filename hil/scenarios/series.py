@@ -5,13 +5,17 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from typing import TypedDict
+from typing import TYPE_CHECKING, TypedDict
 
 from espsim.ecu.calibration import Calibration
+from espsim.hil.loop.rig import DEFAULT_ECU
 from espsim.hil.loop.run import RunConfig, run_lockstep
 from espsim.hil.report.metrics import metrics
 from espsim.hil.scenarios.scenario import Scenario, load_scenario, reference_amplitude
 from espsim.plant.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from espsim.ecu.interface import EcuFactory
 
 
 class SeriesRun(TypedDict):
@@ -31,6 +35,7 @@ class SeriesReport(TypedDict):
     vehicle: str
     mu: float
     calibration: str
+    ecu_algorithm: str
     reference_amplitude_deg: float
     runs: list[SeriesRun]
     esp_off_fails: bool
@@ -72,9 +77,11 @@ def run_series(
     max_a: float | None = None,
     seed: int = 0,
     progress: bool | None = None,
+    ecu: str | EcuFactory = DEFAULT_ECU,
 ) -> SeriesReport:
     """The whole series on ``vehicle`` (on its road); ``progress`` shows a bar on stderr
-    (None: when stderr is a terminal)."""
+    (None: when stderr is a terminal); ``ecu`` is the ECU algorithm (a plug-in name or
+    factory, :mod:`espsim.ecu.plugins`)."""
     from tqdm import tqdm
 
     base = load_scenario("sine-with-dwell")
@@ -90,7 +97,7 @@ def run_series(
         jobs, desc="sine with dwell", unit="run", file=sys.stderr, disable=disable
     ):
         scenario = series_scenario(base, k, direction, top)
-        cfg = RunConfig(scenario, vehicle, calibration, esp=esp, seed=seed)
+        cfg = RunConfig(scenario, vehicle, calibration, esp=esp, seed=seed, ecu=ecu)
         report = metrics(cfg, run_lockstep(cfg))
         m = report["metrics"]
         rows.append(
@@ -109,6 +116,7 @@ def run_series(
         "vehicle": vehicle.name,
         "mu": vehicle.road.mu,
         "calibration": calibration.name,
+        "ecu_algorithm": cfg.ecu_name if rows else str(ecu),
         "reference_amplitude_deg": a_ref,
         "runs": rows,
         "esp_off_fails": any(r["verdict"] != "pass" for r in rows if not r["esp"]),

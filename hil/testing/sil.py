@@ -37,7 +37,8 @@ class ExpectationError(AssertionError):
 
 @dataclass
 class SilConfig:
-    """What to run. ``driver`` overrides the scenario's driver inputs."""
+    """What to run. ``driver`` overrides the scenario's driver inputs; ``ecu`` is the ECU
+    algorithm under test (:mod:`espsim.ecu.interface`)."""
 
     scenario: str = "step-steer"
     vehicle: str | Vehicle = "sedan"
@@ -47,6 +48,9 @@ class SilConfig:
     mu: float | None = None
     driver: DriverInput | None = None
     mode: str = "lockstep"
+    ecu: str | Callable[..., Any] = "espsim"
+    """The ECU under test: a name (``pd``, an ``espsim.ecus`` entry point, ``module:Class``)
+    or the class itself (in process mode it must be importable as ``module:Class``)."""
 
 
 class SilRig(Protocol):
@@ -278,7 +282,8 @@ class Sil:
         if memory is None:
             raise NotImplementedError(
                 "expect_dtc reads the ECU's DTC memory, which a separate ECU process does not "
-                "share: use lockstep mode (UDS diagnostics will make it possible over CAN)"
+                "share and an ECU plug-in without a `dtcs` memory does not have: use lockstep "
+                "mode with such an ECU (UDS diagnostics will make it possible over CAN)"
             )
         start = self.now
         if self.run_until(lambda: any(r.definition.code == code for r in memory.active()), within):

@@ -54,6 +54,7 @@ class LockstepSilRig(RigParts):
             esp=cfg.esp,
             seed=cfg.seed,
             driver=cfg.driver,
+            ecu=cfg.ecu,
         )
         rig = LockstepRig(
             setup,
@@ -107,4 +108,5 @@ class LockstepSilRig(RigParts):
     def dtc_memory(self) -> DtcMemory | None:
         self.start()
         assert self.ecu is not None
-        return self.ecu.esp.dtcs
+        dtcs = getattr(self.ecu.esp, "dtcs", None)
+        return dtcs if isinstance(dtcs, DtcMemory) else None

@@ -19,10 +19,11 @@ from typing import Any
 import can
 
 from espsim.ecu.diagnostics import DtcMemory
+from espsim.ecu.plugins import reference as plugin_reference
 from espsim.hil.bus.gateway import Gateway
 from espsim.hil.bus.opening import low_latency
 from espsim.hil.bus.server import BusServer
-from espsim.hil.loop.processes import Child, ecu_arguments, plant_arguments
+from espsim.hil.loop.processes import Child, ecu_arguments, plant_arguments, plugin_environment
 from espsim.hil.loop.rig import default_calibration
 from espsim.hil.report.recorder import Recorder
 from espsim.hil.testing.sil import RigParts, SilConfig
@@ -47,6 +48,8 @@ class ProcessSilRig(RigParts):
         self._lock = threading.Lock()
         self._kills: list[tuple[str, float, float | None]] = []
         self._dead: dict[str, bool] = {}
+        self._ecu_env: dict[str, str] | None = None
+        """The ECU process's environment (a plug-in's module path), None: inherited."""
         self._work = tempfile.TemporaryDirectory(prefix="espsim-sil-")
 
     # -- lifecycle -----------------------------------------------------------------------
@@ -99,11 +102,13 @@ class ProcessSilRig(RigParts):
             mu=cfg.mu,
             esp=cfg.esp,
         )
-        self._args["ecu"] = ecu_arguments(calibration, config("ecu"), off=not cfg.esp)
+        ecu = cfg.ecu if isinstance(cfg.ecu, str) else plugin_reference(cfg.ecu)
+        self._ecu_env = plugin_environment(ecu)
+        self._args["ecu"] = ecu_arguments(calibration, config("ecu"), off=not cfg.esp, ecu=ecu)
         self._spawn_threads()  # until the processes are ready, ``now`` stays 0
         self.children["plant"] = Child("plant", self._args["plant"], work)
         self.children["plant"].wait_line("espsim plant ready")
-        self.children["ecu"] = Child("ecu", self._args["ecu"], work)
+        self.children["ecu"] = Child("ecu", self._args["ecu"], work, env=self._ecu_env)
         self.children["ecu"].wait_line("espsim ecu ready")
         self._t0 = time.monotonic()  # the one time origin: frames before it are at 0
         self._started = True
@@ -118,7 +123,8 @@ class ProcessSilRig(RigParts):
                     self.gateway.poll(now)
                     restarts = self._apply_kills(now)
                 for name in restarts:  # spawning takes ~10 ms: not while frames wait
-                    child = Child(name, self._args[name], Path(self._work.name))
+                    env = self._ecu_env if name == "ecu" else None
+                    child = Child(name, self._args[name], Path(self._work.name), env=env)
                     with self._lock:
                         self.children[name] = child
                         self._dead[name] = False
