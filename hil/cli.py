@@ -52,6 +52,7 @@ COMMANDS: tuple[Command, ...] = (
     Command("ecu", "ecu", "run the ESP ECU on a CAN bus in real time"),
     Command("dump", "dump", "print live or logged CAN traffic, one decoded line per frame"),
     Command("scenarios", "scenarios", "list the scenarios"),
+    Command("ecus", "ecus", "list the ECU algorithms and components --ecu and calibrations name"),
     Command("series", "series", "the FMVSS 126 sine-with-dwell amplitude series, ESP off and on"),
     Command(
         "bench",

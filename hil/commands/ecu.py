@@ -57,12 +57,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from espsim.dbc import Codec
     from espsim.ecu.calibration import load_calibration
+    from espsim.ecu.plugins import ECUS, validate
     from espsim.hil.bus.opening import open_bus
     from espsim.hil.loop.realtime import announce, run_realtime, stop_on_signals, write_json
     from espsim.hil.loop.rig import build_ecu
 
     stop = stop_on_signals()
     calibration = load_calibration(args.calibration)
+    validate(ECUS, args.ecu)  # before the bus: a typo is reported as a typo
     bus = open_bus(args)
     try:
         sync = None if args.sync_on.lower() == "none" else args.sync_on
