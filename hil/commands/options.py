@@ -88,6 +88,6 @@ def add_ecu_argument(parser: argparse.ArgumentParser, *, external: bool = False)
         "--ecu",
         default="espsim",
         metavar="NAME",
-        help="the ECU algorithm: espsim (default), pd (seed 001's PD yaw controller), an "
+        help="the ECU algorithm: espsim (default), pd (a PD yaw-rate controller), an "
         f"entry point of the group espsim.ecus, or module:Class{extra} (list: espsim ecus)",
     )
