@@ -155,5 +155,46 @@ def series() -> None:
         )
 
 
+def ecus() -> None:
+    """The series on the sedan with the packaged ECUs side by side (left first)."""
+    results = {}
+    for ecu in ("espsim", "pd"):
+        cmd = ["espsim", "series", "--json", "--ecu", ecu]
+        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        results[ecu] = json.loads(done.stdout)
+    print(
+        "| amplitude | ESP off: ratio +1 s / +1.75 s, displacement, verdict "
+        "| `--ecu espsim` (LQR) | `--ecu pd` |"
+    )
+    print("|---|---|---|---|")
+    runs = {ecu: r["runs"] for ecu, r in results.items()}
+
+    def cell(r: dict) -> str:
+        return (
+            f"{r['yaw_rate_ratio_1s']:.2f} / {r['yaw_rate_ratio_1_75s']:.2f}, "
+            f"{r['lateral_displacement_m']:.2f} m, {r['verdict']}"
+        )
+
+    for off in (r for r in runs["espsim"] if not r["esp"] and r["direction"] == "left"):
+        key = (off["amplitude_a"], off["direction"])
+        cells = [cell(off)]
+        for ecu in ("espsim", "pd"):
+            on = next(
+                r for r in runs[ecu] if r["esp"] and (r["amplitude_a"], r["direction"]) == key
+            )
+            cells.append(cell(on))
+        print(
+            f"| {off['amplitude_a']:.1f} A ({off['amplitude_deg']:.0f}°) | "
+            + " | ".join(cells)
+            + " |"
+        )
+    for ecu, result in results.items():
+        on = [r for r in result["runs"] if r["esp"]]
+        print(
+            f"\n--ecu {ecu}: ESP on passes {sum(r['verdict'] == 'pass' for r in on)} of {len(on)}"
+        )
+
+
 if __name__ == "__main__":
-    {"scenarios": scenarios, "series": series}[sys.argv[1] if len(sys.argv) > 1 else "scenarios"]()
+    commands = {"scenarios": scenarios, "series": series, "ecus": ecus}
+    commands[sys.argv[1] if len(sys.argv) > 1 else "scenarios"]()

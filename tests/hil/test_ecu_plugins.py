@@ -125,3 +125,13 @@ def test_every_runner_rejects_an_unknown_ecu_at_once(
     code = main([command, "--ecu", "user_ecus:Missing", "--json"][: 3 if command == "ecu" else 4])
     assert code == 1
     assert "has no attribute 'Missing'" in capsys.readouterr().err
+
+
+def test_the_readme_plugin_example_drives_the_car(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.syspath_prepend(str(Path(__file__).parents[2] / "examples"))
+    report = _run(tmp_path, capsys, "--lockstep", "--ecu", "plugin_ecu:YawRateP", "--duration", "3")
+    assert report["ecu_algorithm"] == "plugin_ecu:YawRateP"
+    assert report["ecu"]["fault"] is None  # type: ignore[index]
+    assert report["frames"]["ESP_BrakeRequest"]["sent"] >= 290  # type: ignore[index]
