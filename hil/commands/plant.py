@@ -78,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
         announce(f"espsim plant ready: {scenario.name}, {vehicle.name}, {duration:g} s")
         if args.start_on:
             wait_for_frame(bus, codec.network.message(args.start_on).frame_id, stop)
+            announce("espsim plant started")  # a supervisor waiting for an external ECU
         clock = RealTimeClock()
         run_realtime([node], duration, stop, clock, spin=args.spin)
         simulated = sim.t

@@ -36,6 +36,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_ecu_argument(parser, external=True)
     parser.add_argument(
+        "--ecu-command",
+        metavar="CMD",
+        help="run your ECU: start CMD (split like a shell line) once the bus is up; the "
+        "argument {bus} becomes python-can's bus arguments (-i ... -c ... --bus-kwargs ...), "
+        "and CAN_INTERFACE, CAN_CHANNEL, CAN_CONFIG name the bus too; real time only",
+    )
+    parser.add_argument(
+        "--ecu-wait",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="with --ecu external or --ecu-command: how long to wait for the ECU's first "
+        "ESP_BrakeRequest (default: %(default)g s)",
+    )
+    parser.add_argument(
         "--lockstep", action="store_true", help="one process, stepped clock: fast and deterministic"
     )
     parser.add_argument(
@@ -67,6 +82,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def build_config(args: argparse.Namespace) -> Any:
     from espsim.dbc.errors import ParameterError
+    from espsim.hil.loop.external import check_command
     from espsim.hil.loop.rig import resolve
     from espsim.hil.loop.run import RunConfig
 
@@ -89,6 +105,8 @@ def build_config(args: argparse.Namespace) -> Any:
         # the child ECU loads what the user named, or the default named like the vehicle
         calibration_ref=args.calibration or setup.calibration.name,
         bus=getattr(args, "lockstep_bus", "inproc"),
+        ecu_command=tuple(check_command(args.ecu_command)) if args.ecu_command else None,
+        ecu_wait_s=args.ecu_wait,
     )
 
 
@@ -96,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
     from espsim.hil.loop.run import run_lockstep
     from espsim.hil.report.metrics import metrics
 
+    check_external(args)
     cfg = build_config(args)
     if args.lockstep:
         result = run_lockstep(cfg)
@@ -126,6 +145,32 @@ def run(args: argparse.Namespace) -> int:
     else:
         print_summary(report)
     return 0 if report["ecu"]["fault"] is None else 1
+
+
+def check_external(args: argparse.Namespace) -> None:
+    """``--ecu external`` and ``--ecu-command``: real time, with the ESP on, one ECU; with
+    ``--ecu-command`` the ECU is named ``external``."""
+    from espsim.dbc.errors import ParameterError
+    from espsim.hil.loop.rig import DEFAULT_ECU, EXTERNAL_ECU
+
+    command = args.ecu_command is not None
+    if command and args.ecu not in (DEFAULT_ECU, EXTERNAL_ECU):
+        raise ParameterError("--ecu-command", "", f"your command is the ECU; drop --ecu {args.ecu}")
+    if not command and args.ecu != EXTERNAL_ECU:
+        return
+    option = "--ecu-command" if command else "--ecu external"
+    if args.lockstep:
+        raise ParameterError(
+            option,
+            "",
+            "--lockstep steps every node in this process on a simulated clock; an external "
+            "ECU runs in its own process on the wall clock (drop --lockstep)",
+        )
+    if args.no_esp:
+        raise ParameterError(option, "", "--no-esp runs the car without an ECU (drop one)")
+    if not args.ecu_wait > 0:
+        raise ParameterError("--ecu-wait", "", f"{args.ecu_wait!r} must be > 0 s")
+    args.ecu = EXTERNAL_ECU
 
 
 def bus_config(args: argparse.Namespace) -> dict[str, Any] | None:

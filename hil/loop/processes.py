@@ -29,7 +29,7 @@ import can
 from espsim.dbc import Codec
 from espsim.dbc.errors import EspsimError
 from espsim.hil.bus.opening import low_latency
-from espsim.hil.loop.rig import DEFAULT_ECU
+from espsim.hil.loop.rig import DEFAULT_ECU, EXTERNAL_ECU
 from espsim.hil.loop.run import RunConfig, RunResult
 from espsim.hil.report.recorder import Recorder, open_log
 from espsim.hil.report.trace import Trace, TruthTrace
@@ -63,21 +63,31 @@ class Child:
     """One supervised process: its command, its stdout lines, its stderr in a file."""
 
     def __init__(
-        self, name: str, args: list[str], work: Path, env: dict[str, str] | None = None
+        self,
+        name: str,
+        args: list[str],
+        work: Path,
+        env: dict[str, str] | None = None,
+        *,
+        argv: list[str] | None = None,
+        label: str | None = None,
     ) -> None:
+        """``espsim ARGS``, or the command ``argv`` (own process group, stdout to stderr)."""
         self.name = name
+        self.label = label or f"{name} process"
         self.stderr_path = work / f"{name}.stderr.txt"
         # appended: a restarted process keeps what the killed one wrote
         self._stderr: IO[bytes] = self.stderr_path.open("ab")
         self.started = time.monotonic()
         self.proc = subprocess.Popen(
-            [*ESPSIM_COMMAND, *args],
-            stdout=subprocess.PIPE,
+            [*ESPSIM_COMMAND, *args] if argv is None else argv,
+            stdout=subprocess.PIPE if argv is None else self._stderr,
             stderr=self._stderr,
             stdin=subprocess.DEVNULL,
             text=True,
             preexec_fn=_die_with_parent,
             env=env,
+            start_new_session=argv is not None,
         )
 
     def line_waiter(self, prefix: str) -> threading.Event:
@@ -91,9 +101,7 @@ class Child:
             return line[0]
         if self.proc.poll() is not None:
             raise self.died()
-        raise ChildDiedError(
-            f"the {self.name} process did not start within {timeout:g} s{self._tail()}"
-        )
+        raise ChildDiedError(f"the {self.label} did not start within {timeout:g} s{self._tail()}")
 
     def _watch(self, prefix: str) -> tuple[threading.Event, list[str]]:
         """A reader thread on stdout: the event is set, and the line stored, when a line
@@ -120,7 +128,7 @@ class Child:
             else (f"exited with code {code}")
         )
         age = time.monotonic() - self.started
-        return ChildDiedError(f"the {self.name} process {how} after {age:.1f} s{self._tail()}")
+        return ChildDiedError(f"the {self.label} {how} after {age:.1f} s{self._tail()}")
 
     def _tail(self) -> str:
         try:  # the child writes the file itself; this process never does
@@ -312,8 +320,13 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                 )
                 children.append(plant)
                 plant.wait_line("espsim plant ready")
-                ecu = None
-                if cfg.esp:  # the plant starts its scenario on the ECU's first brake request
+                ecu: Child | None = None
+                external = cfg.esp and (cfg.ecu_command is not None or cfg.ecu == EXTERNAL_ECU)
+                if external:  # the user's ECU (espsim.hil.loop.external)
+                    from espsim.hil.loop.external import start_external
+
+                    ecu = start_external(cfg, plant, children, bus, work)
+                elif cfg.esp:  # the plant starts its scenario on the ECU's first brake request
                     ecu = Child(
                         "ecu",
                         ecu_arguments(
@@ -343,7 +356,7 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                 wall = time.monotonic() - start
                 if ecu is not None:  # the ECU stops first, while the car is still on the bus
                     code = ecu.stop()
-                    if code not in (0, 1):
+                    if code not in (0, 1) and not external:  # the user's: any exit is fine
                         raise ecu.died()
                 time.sleep(0.05)  # the last frames in flight
                 if plant.stop() != 0:
@@ -358,7 +371,7 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                 writer.stop()
         bus_stats = _final_stats(work / "bus.stderr.txt")
         plant_summary = json.loads((work / "plant.json").read_text())
-        ecu_summary = json.loads((work / "ecu.json").read_text()) if cfg.esp else None
+        ecu_summary = json.loads((work / "ecu.json").read_text()) if ecu and not external else None
         truth = TruthTrace.load(work / "truth.npz")
     result = RunResult(
         "realtime",

@@ -27,6 +27,10 @@ class RunConfig(Setup):
     child processes; the objects' names by default."""
     vehicle_ref: str | None = None
     calibration_ref: str | None = None
+    ecu_command: tuple[str, ...] | None = None
+    """Real time: the user's program as the ECU (:mod:`espsim.hil.loop.external`)."""
+    ecu_wait_s: float | None = None
+    """Real time, an external ECU: how long to wait for its first brake request (s)."""
 
     @property
     def duration(self) -> float:

@@ -51,6 +51,11 @@ class SilConfig:
     ecu: str | Callable[..., Any] = "espsim"
     """The ECU under test: a name (``pd``, an ``espsim.ecus`` entry point, ``module:Class``)
     or the class itself (in process mode it must be importable as ``module:Class``)."""
+    ecu_command: list[str] | None = None
+    """Processes mode: your ECU program as the ECU (instead of ``ecu``), e.g.
+    ``[sys.executable, "my_ecu.py", "{bus}"]``; ``{bus}`` becomes the ECU side's python-can
+    arguments, and ``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_CONFIG`` name it too
+    (:mod:`espsim.hil.loop.external`)."""
 
 
 class SilRig(Protocol):
@@ -105,6 +110,12 @@ def make_rig(config: SilConfig, channel: str | None = None) -> SilRig:
     """The rig for ``config.mode``: ``lockstep`` (in this process) or ``processes``."""
     if config.mode == "lockstep":
         from espsim.hil.testing.sil_lockstep import LockstepSilRig
+
+        if config.ecu_command is not None:
+            raise ValueError(
+                "ecu_command needs mode='processes': your ECU runs in its own process on "
+                "the wall clock, lockstep steps everything in this process"
+            )
 
         return LockstepSilRig(config, channel)
     if config.mode == "processes":

@@ -23,6 +23,7 @@ from espsim.ecu.plugins import reference as plugin_reference
 from espsim.hil.bus.gateway import Gateway
 from espsim.hil.bus.opening import low_latency
 from espsim.hil.bus.server import BusServer
+from espsim.hil.loop.external import DEFAULT_WAIT_S, ExternalEcu, wait_for_ecu
 from espsim.hil.loop.processes import Child, ecu_arguments, plant_arguments, plugin_environment
 from espsim.hil.loop.rig import default_calibration
 from espsim.hil.report.recorder import Recorder
@@ -49,6 +50,8 @@ class ProcessSilRig(RigParts):
         self._kills: list[tuple[str, float, float | None]] = []
         self._dead: dict[str, bool] = {}
         self._ecu_env: dict[str, str] | None = None
+        self._ecu_bus: dict[str, Any] = {}
+        """The ECU side's python-can settings (for ``ecu_command``)."""
         """The ECU process's environment (a plug-in's module path), None: inherited."""
         self._work = tempfile.TemporaryDirectory(prefix="espsim-sil-")
 
@@ -105,13 +108,26 @@ class ProcessSilRig(RigParts):
         ecu = cfg.ecu if isinstance(cfg.ecu, str) else plugin_reference(cfg.ecu)
         self._ecu_env = plugin_environment(ecu)
         self._args["ecu"] = ecu_arguments(calibration, config("ecu"), off=not cfg.esp, ecu=ecu)
+        self._ecu_bus = config("ecu")
         self._spawn_threads()  # until the processes are ready, ``now`` stays 0
         self.children["plant"] = Child("plant", self._args["plant"], work)
         self.children["plant"].wait_line("espsim plant ready")
-        self.children["ecu"] = Child("ecu", self._args["ecu"], work, env=self._ecu_env)
-        self.children["ecu"].wait_line("espsim ecu ready")
+        self.children["ecu"] = self._spawn("ecu")
+        if cfg.ecu_command is None:
+            self.children["ecu"].wait_line("espsim ecu ready")
+        elif cfg.esp:  # the user's ECU says nothing: ready when the plant has its 1st request
+            what = self.children["ecu"].label
+            wait_for_ecu(self.children["plant"], [self.children["ecu"]], DEFAULT_WAIT_S, what)
         self._t0 = time.monotonic()  # the one time origin: frames before it are at 0
         self._started = True
+
+    def _spawn(self, name: str) -> Child:
+        """Start the ``plant`` or ``ecu`` process (the user's ``ecu_command`` if given)."""
+        work = Path(self._work.name)
+        if name == "ecu" and self.config.ecu_command is not None:
+            return ExternalEcu(self.config.ecu_command, self._ecu_bus, work)
+        env = self._ecu_env if name == "ecu" else None
+        return Child(name, self._args[name], work, env=env)
 
     def _spawn_threads(self) -> None:
         def gateway_loop() -> None:
@@ -123,8 +139,7 @@ class ProcessSilRig(RigParts):
                     self.gateway.poll(now)
                     restarts = self._apply_kills(now)
                 for name in restarts:  # spawning takes ~10 ms: not while frames wait
-                    env = self._ecu_env if name == "ecu" else None
-                    child = Child(name, self._args[name], Path(self._work.name), env=env)
+                    child = self._spawn(name)
                     with self._lock:
                         self.children[name] = child
                         self._dead[name] = False
