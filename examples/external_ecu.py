@@ -172,7 +172,11 @@ def main(argv: list[str] | None = None) -> int:
     cycle_ms: list[float] = []
     state = READY
     seen = False
-    bus = can.cli.create_bus_from_namespace(args)
+    try:
+        bus = can.cli.create_bus_from_namespace(args)
+    except argparse.ArgumentError as exc:  # python-can wraps the cause
+        print(f"external_ecu: cannot open the bus: {exc.__cause__ or exc}", file=sys.stderr)
+        return 2
     try:
         start = next_cycle = time.monotonic()
         while not stop and (args.duration is None or time.monotonic() - start < args.duration):
@@ -272,6 +276,7 @@ def main(argv: list[str] | None = None) -> int:
         "rejected": rejected,
         "cycle_ms_median": cycle_ms[len(cycle_ms) // 2] if cycle_ms else None,
         "cycle_ms_max": cycle_ms[-1] if cycle_ms else None,
+        "cpu_s": time.process_time(),
     }
     print(json.dumps({"external_ecu": summary}), file=sys.stderr, flush=True)
     return 0

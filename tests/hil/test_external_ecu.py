@@ -4,6 +4,7 @@ example ECU written without espsim (examples/external_ecu.py)."""
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import shlex
 import signal
@@ -93,6 +94,17 @@ def test_what_cannot_be_combined_is_explained(
 
     assert main(["run", "--no-plot", "--out", "/nonexistent-extecu", *args]) == 1
     assert says in capsys.readouterr().err
+
+
+def test_the_example_imports_only_python_can_and_cantools() -> None:
+    tree = ast.parse(EXAMPLE.read_text())
+    names = {
+        a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names
+    }
+    names |= {
+        n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module
+    }
+    assert names - sys.stdlib_module_names == {"can", "cantools"}
 
 
 # -- processes -----------------------------------------------------------------------------
@@ -227,3 +239,19 @@ def test_sil_fixture_runs_a_user_ecu_command_with_faults_between(sil: Sil, fault
 def test_ecu_command_needs_processes_mode() -> None:
     with pytest.raises(ValueError, match="ecu_command needs mode='processes'"):
         Sil(SilConfig(ecu_command=["my-ecu"]))
+
+
+@pytest.mark.processes
+@pytest.mark.realtime
+@pytest.mark.sil(mode="processes", ecu_command=[sys.executable, str(EXAMPLE), "{bus}"])
+def test_sil_kills_and_restarts_a_user_ecu(sil: Sil, faults: Faults) -> None:
+    sil.expect_state("Ready", within=5.0)
+    first = sil.children["ecu"]
+    faults.kill("ecu", start=sil.now + 0.2, duration=0.8)
+    sil.run(0.7)
+    last = sil.last("ESP_Status", "ESP_State")
+    assert last is not None and last[0] < sil.now - 0.3  # nothing from the dead ECU
+    sil.expect_signal("HCU_BrakePressure", "HCU_FailSafe", 1, within=0.5)  # no requests
+    sil.expect_state("Ready", within=8.0)  # the command started again
+    assert sil.children["ecu"] is not first
+    assert sil.children["ecu"].proc.poll() is None
