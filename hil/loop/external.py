@@ -132,11 +132,17 @@ class ExternalEcu(Child):
             os.killpg(self.proc.pid, sig)
 
 
-def wait_for_ecu(plant: Child, others: Iterable[Child], timeout_s: float, what: str) -> float:
+def wait_for_ecu(
+    plant: Child,
+    others: Iterable[Child],
+    timeout_s: float,
+    what: str,
+    hint: str = "; --ecu-wait S sets the bound",
+) -> float:
     """Block until the plant (started with ``--start-on ESP_BrakeRequest``) has its first
     brake request, i.e. the external ECU is on the bus and talking. A child dying is an error;
-    so is no brake request within ``timeout_s`` (naming ``what`` was awaited). Returns the
-    seconds waited."""
+    so is no brake request within ``timeout_s`` (naming ``what`` was awaited, then ``hint``).
+    Returns the seconds waited."""
     started = plant.line_waiter(PLANT_STARTED)
     children = [plant, *others]
     begin = time.monotonic()
@@ -148,8 +154,7 @@ def wait_for_ecu(plant: Child, others: Iterable[Child], timeout_s: float, what: 
         if waited > timeout_s:
             raise EcuWaitError(
                 f"no ECU on the bus: waited {timeout_s:g} s for the first ESP_BrakeRequest "
-                f"frame from {what} (the plant holds the car until it comes); "
-                "--ecu-wait S sets the bound"
+                f"frame from {what} (the plant holds the car until it comes){hint}"
             )
     return time.monotonic() - begin
 

@@ -50,9 +50,9 @@ class ProcessSilRig(RigParts):
         self._kills: list[tuple[str, float, float | None]] = []
         self._dead: dict[str, bool] = {}
         self._ecu_env: dict[str, str] | None = None
+        """The ECU process's environment (a plug-in's module path), None: inherited."""
         self._ecu_bus: dict[str, Any] = {}
         """The ECU side's python-can settings (for ``ecu_command``)."""
-        """The ECU process's environment (a plug-in's module path), None: inherited."""
         self._work = tempfile.TemporaryDirectory(prefix="espsim-sil-")
 
     # -- lifecycle -----------------------------------------------------------------------
@@ -117,7 +117,8 @@ class ProcessSilRig(RigParts):
             self.children["ecu"].wait_line("espsim ecu ready")
         elif cfg.esp:  # the user's ECU says nothing: ready when the plant has its 1st request
             what = self.children["ecu"].label
-            wait_for_ecu(self.children["plant"], [self.children["ecu"]], DEFAULT_WAIT_S, what)
+            user_ecu = [self.children["ecu"]]
+            wait_for_ecu(self.children["plant"], user_ecu, DEFAULT_WAIT_S, what, hint="")
         self._t0 = time.monotonic()  # the one time origin: frames before it are at 0
         self._started = True
 
