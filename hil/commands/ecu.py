@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import can.cli
 
@@ -12,6 +13,11 @@ from espsim.hil.commands.options import (
     add_ecu_argument,
     add_no_esp_argument,
 )
+from espsim.hil.fmi.options import add_fmu_arguments, ecu_fmu_from_args
+
+if TYPE_CHECKING:
+    from espsim.ecu.node import EcuNode
+    from espsim.hil.fmi.node import FmuEcuNode
 
 DESCRIPTION = (
     "Run the ESP ECU's 10 ms task on a python-can bus (vcan0, the espsim bus "
@@ -28,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="ECU calibration, packaged name or TOML file (default: %(default)s)",
     )
     add_ecu_argument(parser)
+    add_fmu_arguments(parser)
     add_no_esp_argument(parser, "ESP switched off (state Off)", aliases=("--off",))
     parser.add_argument(
         "--sync-on",
@@ -65,11 +72,23 @@ def run(args: argparse.Namespace) -> int:
     stop = stop_on_signals()
     calibration = load_calibration(args.calibration)
     validate(ECUS, args.ecu)  # before the bus: a typo is reported as a typo
+    fmu = ecu_fmu_from_args(args)
+    if fmu is not None:
+        fmu.check()
     bus = open_bus(args)
     try:
         sync = None if args.sync_on.lower() == "none" else args.sync_on
-        node = build_ecu(calibration, bus, Codec(), esp=not args.no_esp, sync_on=sync, ecu=args.ecu)
-        announce(f"espsim ecu ready: ECU {args.ecu}, calibration {calibration.name}")
+        node: EcuNode | FmuEcuNode
+        if fmu is None:
+            node = build_ecu(
+                calibration, bus, Codec(), esp=not args.no_esp, sync_on=sync, ecu=args.ecu
+            )
+        else:
+            from espsim.hil.fmi.node import build_fmu_ecu
+
+            node = build_fmu_ecu(fmu, bus, Codec(), esp=not args.no_esp, sync_on=sync)
+        name = args.ecu if fmu is None else fmu.label
+        announce(f"espsim ecu ready: ECU {name}, calibration {calibration.name}")
         run_realtime(
             [node],
             args.duration,
@@ -81,4 +100,6 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bus.shutdown()
     write_json(args.summary, node.summary())
+    if fmu is not None:
+        node.close()  # type: ignore[union-attr]  # the FMU's instance and unpacked files
     return 0 if node.fault is None else 1

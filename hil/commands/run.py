@@ -18,6 +18,7 @@ from espsim.hil.commands.options import (
     add_no_esp_argument,
     add_scenario_arguments,
 )
+from espsim.hil.fmi.options import add_fmu_arguments, ecu_fmu_from_args
 
 DESCRIPTION = (
     "Run a scenario: by default the bus server, the plant process and the ECU "
@@ -35,6 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "runs without an ECU process",
     )
     add_ecu_argument(parser, external=True)
+    add_fmu_arguments(parser)
     parser.add_argument(
         "--lockstep", action="store_true", help="one process, stepped clock: fast and deterministic"
     )
@@ -70,7 +72,14 @@ def build_config(args: argparse.Namespace) -> Any:
     from espsim.hil.loop.rig import resolve
     from espsim.hil.loop.run import RunConfig
 
-    setup = resolve(args.scenario, args.vehicle, args.calibration, mu=args.mu, ecu=args.ecu)
+    setup = resolve(
+        args.scenario,
+        args.vehicle,
+        args.calibration,
+        mu=args.mu,
+        ecu=args.ecu,
+        ecu_fmu=ecu_fmu_from_args(args),
+    )
     if args.duration is not None and not args.duration > 0:
         raise ParameterError("--duration", "", f"{args.duration!r} must be > 0 s")
     out: Path = args.out
@@ -82,6 +91,7 @@ def build_config(args: argparse.Namespace) -> Any:
         esp=not args.no_esp,
         seed=args.seed,
         ecu=setup.ecu,
+        ecu_fmu=setup.ecu_fmu,
         duration_s=args.duration,
         log_path=log,
         scenario_ref=args.scenario,

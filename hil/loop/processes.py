@@ -29,6 +29,7 @@ import can
 from espsim.dbc import Codec
 from espsim.dbc.errors import EspsimError
 from espsim.hil.bus.opening import low_latency
+from espsim.hil.fmi import EcuFmu
 from espsim.hil.loop.rig import DEFAULT_ECU
 from espsim.hil.loop.run import RunConfig, RunResult
 from espsim.hil.report.recorder import Recorder, open_log
@@ -196,6 +197,7 @@ def ecu_arguments(
     off: bool = False,
     summary: Path | None = None,
     ecu: str = DEFAULT_ECU,
+    fmu: EcuFmu | None = None,
 ) -> list[str]:
     """``espsim ecu`` arguments of a run's ECU process."""
     return [
@@ -203,6 +205,11 @@ def ecu_arguments(
         "--calibration",
         calibration,
         *(["--ecu", ecu] if ecu != DEFAULT_ECU else []),
+        *(
+            ["--ecu-fmu", str(fmu.fmu.resolve()), "--fmu-map", str(fmu.map.resolve())]
+            if fmu is not None
+            else []
+        ),
         *(["--off"] if off else []),
         *(["--summary", str(summary)] if summary is not None else []),
         *bus_arguments(bus),
@@ -321,6 +328,7 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                             bus,
                             summary=work / "ecu.json",
                             ecu=cfg.ecu_name,
+                            fmu=cfg.ecu_fmu,
                         ),
                         work,
                         env=plugin_environment(cfg.ecu_name),

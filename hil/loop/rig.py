@@ -27,6 +27,7 @@ from espsim.ecu.plugins import load as load_plugin
 from espsim.ecu.plugins import reference as plugin_reference
 from espsim.ecu.plugins import validate as validate_plugin
 from espsim.hil.bus.gateway import Gateway, Rule, Source
+from espsim.hil.fmi import EcuFmu
 from espsim.hil.loop.lockstep import LockstepRunner, Node, open_lockstep_bus, unique_channel
 from espsim.hil.report.recorder import Recorder
 from espsim.hil.report.trace import Trace, TruthTrace
@@ -39,6 +40,7 @@ from espsim.plant.vehicle import Vehicle, load_vehicle
 if TYPE_CHECKING:  # the ECU (numpy, scipy: 0.3 s) only where one is built, not for espsim plant
     from espsim.ecu.interface import EcuFactory
     from espsim.ecu.node import EcuNode
+    from espsim.hil.fmi.node import FmuEcuNode
 
 DEFAULT_ECU = "espsim"
 """The ECU algorithm of every runner when none is named: espsim's own ESP."""
@@ -77,6 +79,8 @@ class Setup:
     ecu: str | EcuFactory = DEFAULT_ECU
     """The ECU algorithm: a name (:mod:`espsim.ecu.plugins`: packaged, entry point or
     ``module:Class``) or the factory itself."""
+    ecu_fmu: EcuFmu | None = None
+    """An FMU as the ECU instead of ``ecu`` (``--ecu-fmu``, :mod:`espsim.hil.fmi`)."""
 
     @property
     def ecu_name(self) -> str:
@@ -97,6 +101,7 @@ def resolve(
     seed: int = 0,
     driver: DriverInput | None = None,
     ecu: str | EcuFactory = DEFAULT_ECU,
+    ecu_fmu: EcuFmu | None = None,
 ) -> Setup:
     """A :class:`Setup` from names, files or objects. The road friction is ``mu`` over the
     scenario's over the vehicle's own; the calibration defaults to the vehicle's name."""
@@ -110,7 +115,11 @@ def resolve(
         calibration = load_calibration(calibration or default_calibration(vehicle, source))
     if ecu != EXTERNAL_ECU:
         validate_plugin(ECUS, ecu)  # a clear error now, before any process starts
-    return Setup(scenario, vehicle, calibration, esp=esp, seed=seed, driver=driver, ecu=ecu)
+    if ecu_fmu is not None:
+        ecu_fmu.check()
+    return Setup(
+        scenario, vehicle, calibration, esp=esp, seed=seed, driver=driver, ecu=ecu, ecu_fmu=ecu_fmu
+    )
 
 
 @dataclass
@@ -218,7 +227,15 @@ class LockstepRig:
         self.sim = plant.sim
         self.plant = plant.node
         self.truth = plant.truth
-        self.ecu = build_ecu(setup.calibration, ecu_bus, self.codec, esp=setup.esp, ecu=setup.ecu)
+        self.ecu: EcuNode | FmuEcuNode
+        if setup.ecu_fmu is not None:
+            from espsim.hil.fmi.node import build_fmu_ecu
+
+            self.ecu = build_fmu_ecu(setup.ecu_fmu, ecu_bus, self.codec, esp=setup.esp)
+        else:
+            self.ecu = build_ecu(
+                setup.calibration, ecu_bus, self.codec, esp=setup.esp, ecu=setup.ecu
+            )
         self.recorder = Recorder(probe, self.trace, writer) if probe is not None else None
         nodes: list[Node] = [self.plant]
         if self.gateway is not None:
@@ -248,6 +265,9 @@ class LockstepRig:
         for bus in self._buses:
             bus.shutdown()
         self._buses.clear()
+        close = getattr(self.ecu, "close", None)  # an FMU ECU frees its instance
+        if close is not None:
+            close()
 
     def __enter__(self) -> LockstepRig:
         return self

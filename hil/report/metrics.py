@@ -95,7 +95,7 @@ def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
         "vehicle": cfg.vehicle.name,
         "mu": cfg.vehicle.road.mu if cfg.scenario.mu is None else cfg.scenario.mu,
         "calibration": cfg.calibration.name,
-        "ecu_algorithm": cfg.ecu_name,
+        "ecu_algorithm": cfg.ecu_name if cfg.ecu_fmu is None else cfg.ecu_fmu.label,
         "esp": cfg.esp,
         "seed": cfg.seed,
         "metrics": _finite(evaluation),

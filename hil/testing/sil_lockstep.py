@@ -11,6 +11,7 @@ from collections.abc import Callable
 
 from espsim.ecu.diagnostics import DtcMemory
 from espsim.ecu.node import EcuNode
+from espsim.hil.fmi.node import FmuEcuNode
 from espsim.hil.loop.rig import LockstepRig, resolve
 from espsim.hil.scenarios.scenario import Scenario
 from espsim.hil.testing.sil import RigParts, SilConfig
@@ -27,7 +28,7 @@ class LockstepSilRig(RigParts):
     def __init__(self, config: SilConfig, channel: str | None = None) -> None:
         super().__init__(config, channel)
         self.plant: PlantNode | None = None
-        self.ecu: EcuNode | None = None
+        self.ecu: EcuNode | FmuEcuNode | None = None
         self._rig: LockstepRig | None = None
 
     @property

@@ -1,0 +1,303 @@
+"""An FMU as the ESP ECU on the bus: frames in and out through espsim's codec, the FMU stepped
+every 10 ms cycle.
+
+Each cycle (the schedule of :class:`espsim.ecu.node.EcuNode`: on the grid, or on the
+``sync_on`` message): apply timeouts, set the FMU's inputs from the decoded signals (E2E and
+timeout checks by the codec's receiver), make one 10 ms communication step, read its outputs
+and send ``ESP_BrakeRequest`` and ``ESP_EngineRequest`` (every cycle), ``ESP_Status`` (every
+2nd) and ``ESP_Monitor`` (every 10th), with espsim's counters and CRCs, values saturated at the
+DBC range. The FMU's time is the number of cycles times 10 ms from the first cycle (the SIL
+clock in lockstep). An FMU that fails (an error status, a non-finite output) puts the node in
+Fault for the rest of the run: zero requests, state Fault, warning lamp on.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import can
+
+from espsim.dbc import Codec
+from espsim.ecu.esp import EspState
+from espsim.hil.fmi import EcuFmu
+from espsim.hil.fmi.fmu import Fmu, read_description
+from espsim.hil.fmi.fmu_map import FmuMap, load_map
+
+log = logging.getLogger(__name__)
+
+PERIOD_S = 0.010
+SYNC_MIN_GAP = 0.5
+SYNC_FALLBACK = 1.2
+"""As :mod:`espsim.ecu.node`: a sync frame starts a cycle only this many periods after the
+last one; without one, the next cycle runs this many periods later."""
+MESSAGES = ("ESP_BrakeRequest", "ESP_EngineRequest", "ESP_Status", "ESP_Monitor")
+EVERY = {"ESP_BrakeRequest": 1, "ESP_EngineRequest": 1, "ESP_Status": 2, "ESP_Monitor": 10}
+"""Cycles between two frames of each ECU message."""
+_MONITOR = "ESP_Monitor"
+
+
+class FmuEcuNode:
+    """The FMU ECU on ``bus``; ``poll(now)`` is called by a clock-driven loop (≥ 100 Hz)."""
+
+    esp = None
+    """No espsim algorithm (the SIL fixture looks for its DTC memory)."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        codec: Codec,
+        fmu_map: FmuMap,
+        fmu: Fmu,
+        *,
+        enabled: bool = True,
+        sync_on: str | None = None,
+        period_s: float = PERIOD_S,
+    ) -> None:
+        self.bus = bus
+        self.codec = codec
+        self.map = fmu_map
+        self.fmu = fmu
+        self.enabled = enabled
+        self.tx = codec.transmitter()
+        self.rx = codec.receiver()
+        self.period_s = period_s
+        self.cycles = 0
+        self.overruns = 0
+        self.cycle_times_s: list[float] = []
+        self.sent: dict[str, int] = {}
+        self.send_errors = 0
+        self.fault: str | None = None
+        self.on_cycle = None
+        self._next_cycle: float | None = None
+        self._last_cycle: float | None = None
+        self._sync_id = None if sync_on is None else codec.network.message(sync_on).frame_id
+        self._sync_pending = False
+        self._last_sync: float | None = None
+        self._overrun_flag = False
+        self._max_since_monitor = 0.0
+        self._initialized = False
+        net = codec.network
+        self._specs = {name: net.message(name) for name in MESSAGES}
+        self._base = {name: self._defaults(name) for name in MESSAGES}
+        self._last_input = [e.default or 0.0 for e in fmu_map.inputs]
+        self._in_refs: dict[str, list[int]] = {}
+        for entry in fmu_map.inputs:
+            self._in_refs.setdefault(entry.variable.type, []).append(entry.variable.reference)
+        self._out_refs: dict[str, list[int]] = {}
+        self._out_index: list[tuple[str, int]] = []
+        for out in fmu_map.outputs:
+            refs = self._out_refs.setdefault(out.variable.type, [])
+            self._out_index.append((out.variable.type, len(refs)))
+            refs.append(out.variable.reference)
+        self._monitor_own = {
+            s.name
+            for s in self._specs[_MONITOR].signals
+            if (_MONITOR, s.name) not in fmu_map.defaults
+            and all(o.signal != s.name for o in fmu_map.outputs)
+        }
+
+    def _defaults(self, name: str) -> dict[str, float]:
+        spec = self._specs[name]
+        given = self.map.defaults
+        return {
+            s.name: given.get((name, s.name), min(max(0.0, s.minimum), s.maximum))
+            for s in spec.signals
+        }
+
+    # -- the task (the schedule of espsim's EcuNode) --------------------------------------------
+    def poll(self, now: float) -> None:
+        """Take pending frames; run the 10 ms cycle when it is due."""
+        recv = self.bus.recv
+        while (msg := recv(timeout=0.0)) is not None:
+            self.on_frame(msg, now)
+        synced, self._sync_pending = self._sync_pending, False
+        if synced:
+            self._last_sync = now
+        if self._next_cycle is None:
+            self._next_cycle = now
+        if (
+            synced
+            and self._last_cycle is not None
+            and now - self._last_cycle >= SYNC_MIN_GAP * self.period_s
+        ):
+            self._next_cycle = now
+        if now + 1e-9 < self._next_cycle:
+            return
+        late = now - self._next_cycle
+        if late > self.period_s:
+            missed = int(late // self.period_s)
+            self._count_overrun(now, missed, f"started {late * 1000:.1f} ms late")
+            self._next_cycle += self.period_s * missed
+        self._next_cycle += self.period_s * (SYNC_FALLBACK if self._sync_id is not None else 1.0)
+        self._last_cycle = now
+        self.run_cycle(now)
+
+    def next_deadline_s(self) -> float | None:
+        """When the next sync frame is expected, s; None without ``sync_on`` or before it."""
+        return None if self._last_sync is None else self._last_sync + self.period_s
+
+    def on_frame(self, msg: can.Message, now: float) -> None:
+        """Check one frame received at ``now``."""
+        status = self.rx.receive(msg, now)
+        if (
+            msg.arbitration_id == self._sync_id
+            and not msg.is_extended_id
+            and status is not None
+            and status.usable
+        ):
+            self._sync_pending = True
+
+    def run_cycle(self, now: float) -> None:
+        start = time.perf_counter()
+        self.rx.update(now)
+        values: dict[str, dict[str, float]] | None = None
+        if self.fault is None and self.enabled:
+            try:
+                values = self._step(now)
+            except Exception as exc:  # the FMU's failure is the ECU's: safe state, not a crash
+                log.exception("FMU ECU cycle failed at t=%.3f s: entering Fault", now)
+                self.fault = f"{type(exc).__name__}: {exc}"
+        if values is None:
+            values = self._safe_state(EspState.FAULT if self.fault else EspState.OFF)
+        self._send_all(now, values)
+        elapsed = time.perf_counter() - start
+        self.cycles += 1
+        self.cycle_times_s.append(elapsed)
+        self._max_since_monitor = max(self._max_since_monitor, elapsed)
+        if elapsed > self.period_s:
+            self._count_overrun(now, 1, f"took {elapsed * 1000:.2f} ms")
+
+    def _step(self, now: float) -> dict[str, dict[str, float]]:
+        fmu = self.fmu
+        if not self._initialized:
+            fmu.initialize(now, self.map.parameters)
+            self._initialized = True
+        by_type: dict[str, tuple[list[int], list[float]]] = {
+            kind: (refs, []) for kind, refs in self._in_refs.items()
+        }
+        rx = self.rx
+        for i, entry in enumerate(self.map.inputs):
+            state = rx[entry.message]
+            if entry.signal is None:
+                value = 1.0 if state.usable else 0.0
+            elif state.usable:
+                value = entry.scaling(state.values[entry.signal])
+                self._last_input[i] = value
+            elif entry.default is not None:
+                value = entry.default
+            else:
+                value = self._last_input[i]
+            by_type[entry.variable.type][1].append(value)
+        fmu.set(by_type)
+        fmu.step(self.period_s)
+        got = fmu.get(self._out_refs)
+        values = {name: dict(base) for name, base in self._base.items()}
+        for out, (kind, index) in zip(self.map.outputs, self._out_index, strict=True):
+            value = out.scaling(got[kind][index])
+            if not math.isfinite(value):
+                raise ValueError(
+                    f"FMU output {out.variable.name!r} for {out.message}.{out.signal} is {value}"
+                )
+            values[out.message][out.signal] = value
+        return values
+
+    def _safe_state(self, state: EspState) -> dict[str, dict[str, float]]:
+        values = {name: {s.name: 0.0 for s in spec.signals} for name, spec in self._specs.items()}
+        values["ESP_Status"]["ESP_State"] = float(int(state))
+        values["ESP_Status"]["ESP_WarningLamp"] = 1.0 if state == EspState.FAULT else 0.0
+        return values
+
+    def _count_overrun(self, now: float, count: int, why: str) -> None:
+        before = self.overruns
+        self.overruns += count
+        self._overrun_flag = True
+        if before == 0 or before // 100 != self.overruns // 100:
+            log.warning(
+                "FMU ECU cycle at t=%.3f s %s: %d deadline overrun(s) so far",
+                now,
+                why,
+                self.overruns,
+            )
+
+    # -- frames out ----------------------------------------------------------------------------
+    def _send_all(self, now: float, values: dict[str, dict[str, float]]) -> None:
+        for name in MESSAGES:
+            if self.cycles % EVERY[name]:
+                continue
+            frame = values[name]
+            if name == _MONITOR:
+                self._monitor(frame)
+            spec = self._specs[name]
+            for sig in spec.signals:  # saturate at the DBC range, as espsim's ECU does
+                frame[sig.name] = min(max(frame[sig.name], sig.minimum), sig.maximum)
+            msg = self.tx.encode(name, frame, timestamp=now)
+            try:
+                self.bus.send(msg)
+            except can.CanError:
+                self.send_errors += 1
+                continue
+            self.sent[name] = self.sent.get(name, 0) + 1
+
+    def _monitor(self, frame: dict[str, float]) -> None:
+        own = {
+            "ESPMon_Overrun": float(self._overrun_flag),
+            "ESPMon_OverrunCount": float(min(self.overruns, 65535)),
+            "ESPMon_CycleTimeMax": self._max_since_monitor * 1000,
+            "ESPMon_CycleTimeLast": self.cycle_times_s[-1] * 1000 if self.cycle_times_s else 0.0,
+        }
+        for name in self._monitor_own:
+            frame[name] = own.get(name, frame[name])
+        self._overrun_flag = False
+        self._max_since_monitor = 0.0
+
+    # -- reporting -----------------------------------------------------------------------------
+    def summary(self) -> dict[str, object]:
+        """The keys of :meth:`espsim.ecu.node.EcuNode.summary`, and the FMU's."""
+        times = sorted(self.cycle_times_s)
+        n = len(times)
+
+        def pct(q: float) -> float | None:
+            return times[min(n - 1, int(q * n))] * 1000 if n else None
+
+        desc = self.fmu.description
+        return {
+            "cycles": self.cycles,
+            "deadline_overruns": self.overruns,
+            "cycle_ms": {
+                "median": pct(0.5),
+                "p99": pct(0.99),
+                "max": times[-1] * 1000 if n else None,
+            },
+            "sent": dict(self.sent),
+            "send_errors": self.send_errors,
+            "received": self.rx.summary(),
+            "dtcs": [],
+            "fault": self.fault,
+            "fmu": {
+                "file": str(desc.path),
+                "model": desc.model_name,
+                "fmi_version": desc.fmi_version,
+                "map": str(self.map.path),
+                "steps": self.fmu.steps,
+            },
+        }
+
+    def close(self) -> None:
+        """Free the FMU instance and its unpacked files."""
+        self.fmu.close()
+
+
+def build_fmu_ecu(
+    spec: EcuFmu,
+    bus: can.BusABC,
+    codec: Codec,
+    *,
+    esp: bool = True,
+    sync_on: str | None = None,
+) -> FmuEcuNode:
+    """The FMU ECU node on ``bus``: the FMU and map of ``spec``, checked, instantiated."""
+    description = read_description(spec.fmu)
+    fmu_map = load_map(spec.map, description, codec.network)
+    return FmuEcuNode(bus, codec, fmu_map, Fmu(description), enabled=esp, sync_on=sync_on)

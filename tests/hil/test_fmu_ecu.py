@@ -1,0 +1,226 @@
+"""An FMU as the ECU (``--ecu-fmu``, ``--fmu-map``): the same frames as the same law as a
+plug-in, the map's checks, a failing FMU, ``espsim run`` in both modes, the missing extra."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import can
+import fmu_ecus
+import pytest
+
+from espsim.dbc import Codec
+from espsim.dbc.errors import ParameterError
+from espsim.hil.cli import main
+from espsim.hil.fmi import EXTRA, EcuFmu, FmiError
+from espsim.hil.fmi.fmu import read_description
+from espsim.hil.fmi.fmu_map import load_map
+from espsim.hil.loop.rig import LockstepRig, resolve
+
+ECU_IDS = {"ESP_BrakeRequest": 0x90, "ESP_EngineRequest": 0x98, "ESP_Status": 0x1A0}
+"""The ECU's messages compared frame by frame (ESP_Monitor carries measured cycle times)."""
+
+
+@pytest.fixture(scope="module")
+def yaw_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    pytest.importorskip("fmpy")  # the extra espsim[fmi]; the tests below without it still run
+    pytest.importorskip("pythonfmu")
+    return fmu_ecus.build_yaw_law_fmu(tmp_path_factory.mktemp("fmu"))
+
+
+class _Frames(can.Listener):
+    def __init__(self) -> None:
+        self.frames: list[tuple[float, int, bytes]] = []
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.frames.append((msg.timestamp, msg.arbitration_id, bytes(msg.data)))
+
+
+def _lockstep(seconds: float, **ecu: object) -> tuple[list[tuple[float, int, bytes]], dict]:
+    keep = _Frames()
+    setup = resolve("sine-with-dwell", "sedan", **ecu)  # type: ignore[arg-type]
+    with LockstepRig(setup, writer=keep) as rig:
+        rig.run(seconds)
+        summary = rig.ecu.summary()
+    return keep.frames, summary
+
+
+def test_fmu_ecu_sends_the_frames_of_the_same_law_as_a_plugin(yaw_fmu: Path) -> None:
+    plugin, plugin_summary = _lockstep(4.0, ecu="fmu_ecus:YawLawEcu")
+    fmu, fmu_summary = _lockstep(4.0, ecu_fmu=EcuFmu(yaw_fmu, fmu_ecus.YAW_LAW_MAP))
+    ids = set(ECU_IDS.values())
+    a = [f for f in plugin if f[1] in ids]
+    b = [f for f in fmu if f[1] in ids]
+    assert len(a) == 401 + 401 + 201  # 4 s: every cycle, every 2nd for the status
+    assert a == b  # timestamps, IDs and bytes (counters, CRCs) alike
+    controlled = [f for f in a if f[1] == ECU_IDS["ESP_BrakeRequest"] and f[2][1] >> 4]
+    assert len(controlled) > 50  # the law brakes in the manoeuvre: the comparison means something
+    assert fmu_summary["sent"] == plugin_summary["sent"]
+    assert fmu_summary["fault"] is None
+    assert fmu_summary["fmu"]["steps"] == 401  # type: ignore[index]
+    # the car does the same: the plant's sensor frames are the same too
+    assert [f for f in plugin if f[1] not in ids | {0x1A8}] == [
+        f for f in fmu if f[1] not in ids | {0x1A8}
+    ]
+
+
+def test_a_failing_fmu_puts_the_node_in_fault_with_zero_requests(
+    yaw_fmu: Path, tmp_path: Path
+) -> None:
+    mapping = tmp_path / "fails.toml"
+    mapping.write_text(fmu_ecus.YAW_LAW_MAP.read_text() + "\n[parameters]\nfail_at = 1.0\n")
+    frames, summary = _lockstep(2.0, ecu_fmu=EcuFmu(yaw_fmu, mapping))
+    assert summary["fault"] is not None and "fails at 1.00 s" in str(summary["fault"])
+    decode = Codec().network.message
+    after = [f for f in frames if f[0] >= 1.0 - 1e-9]
+    brake = [f for f in after if f[1] == ECU_IDS["ESP_BrakeRequest"]]
+    status = [f for f in after if f[1] == ECU_IDS["ESP_Status"]]
+    assert len(brake) == 101 and status  # 1.00 … 2.00 s
+    for frame in brake:
+        values = decode("ESP_BrakeRequest").cantools_message.decode(frame[2], decode_choices=False)
+        assert not any(values[f"BrkReq_Control{w}"] for w in ("FL", "FR", "RL", "RR"))
+        assert all(values[f"BrkReq_Pressure{w}"] == 0 for w in ("FL", "FR", "RL", "RR"))
+    for frame in status:
+        values = decode("ESP_Status").cantools_message.decode(frame[2], decode_choices=False)
+        assert values["ESP_State"] == 4 and values["ESP_WarningLamp"] == 1  # Fault, lamp on
+
+
+BAD_ENTRIES = [
+    (
+        '[inputs]\nnope = "IMU_YawRateAccel.IMU_YawRate"\n',
+        ["[inputs] nope = 'IMU_YawRateAccel.IMU_YawRate'", "has no variable 'nope'"],
+    ),
+    (
+        '[inputs]\nyaw_rad_s = "IMU_YawRateAccel.IMU_YawRat"\n',
+        ["[inputs] yaw_rad_s", "IMU_YawRateAccel has no signal 'IMU_YawRat'"],
+    ),
+    (
+        '[inputs]\np_fl = "HCU_BrakePressure.HCU_PressureFL"\n',
+        ["[inputs] p_fl = 'HCU_BrakePressure.HCU_PressureFL'", "causality output, not input"],
+    ),
+    (
+        '[inputs]\nsas_valid = "IMU_YawRateAccel.IMU_YawRate"\n',
+        ["[inputs] sas_valid", "is Integer but IMU_YawRateAccel.IMU_YawRate is fractional"],
+    ),
+    (
+        '[inputs]\nyaw_rad_s = "ESP_Status.ESP_YawRateRef"\n',
+        ["[inputs] yaw_rad_s = 'ESP_Status.ESP_YawRateRef'", "not a message the ECU (ESP)"],
+    ),
+    (
+        '[outputs]\n"ESP_BrakeRequest.BrkReq_PressureFL" = "swa_rad"\n',
+        ["[outputs] ESP_BrakeRequest.BrkReq_PressureFL = 'swa_rad'", "causality input"],
+    ),
+    (
+        '[outputs]\n"SAS_SteeringAngle.SAS_SteeringWheelAngle" = "p_fl"\n',
+        ["[outputs] SAS_SteeringAngle.SAS_SteeringWheelAngle = 'p_fl'", "not a message the ECU"],
+    ),
+    (
+        '[outputs]\n"ESP_BrakeRequest.BrkReq_Counter" = "p_fl"\n',
+        ["[outputs] ESP_BrakeRequest.BrkReq_Counter", "counter and CRC are espsim's"],
+    ),
+    (
+        '[outputs]\n"ESP_Status.ESP_State" = { variable = "state", convert = "furlongs" }\n',
+        ["[outputs] ESP_Status.ESP_State", "convert 'furlongs'"],
+    ),
+    (
+        '[outputs]\n"ESP_Status.ESP_State" = "state"\n[parameters]\nfail_at = "soon"\n',
+        ["[parameters] fail_at = 'soon'", "is a Real"],
+    ),
+]
+
+
+@pytest.mark.parametrize(("text", "expected"), BAD_ENTRIES)
+def test_a_bad_map_entry_is_rejected_naming_both_sides(
+    yaw_fmu: Path, tmp_path: Path, text: str, expected: list[str]
+) -> None:
+    mapping = tmp_path / "bad.toml"
+    mapping.write_text(text)
+    with pytest.raises(ParameterError) as info:
+        load_map(mapping, read_description(yaw_fmu), Codec().network)
+    message = str(info.value)
+    assert message.startswith(str(mapping))
+    for part in expected:
+        assert part in message, message
+
+
+def test_the_example_map_is_accepted(yaw_fmu: Path) -> None:
+    checked = load_map(fmu_ecus.YAW_LAW_MAP, read_description(yaw_fmu), Codec().network)
+    assert len(checked.inputs) == 9 and len(checked.outputs) == 11
+    assert checked.defaults == {("ESP_EngineRequest", "EngReq_Active"): 0.0}
+
+
+def _run(tmp_path: Path, capsys: pytest.CaptureFixture[str], *extra: str) -> dict[str, object]:
+    code = main(
+        [
+            "run",
+            "--scenario",
+            "step-steer",
+            "--duration",
+            "2",
+            "--out",
+            str(tmp_path),
+            "--no-plot",
+            "--json",
+            *extra,
+        ]
+    )
+    report: dict[str, object] = json.loads(capsys.readouterr().out)
+    assert code == 0, report
+    return report
+
+
+def test_run_lockstep_with_an_fmu_ecu(
+    yaw_fmu: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["--ecu-fmu", str(yaw_fmu), "--fmu-map", str(fmu_ecus.YAW_LAW_MAP)]
+    report = _run(tmp_path, capsys, "--lockstep", *args)
+    assert report["ecu_algorithm"] == f"fmu:{yaw_fmu.name}"
+    frames = report["frames"]
+    assert isinstance(frames, dict) and frames["ESP_BrakeRequest"]["sent"] == 201
+    assert frames["ESP_BrakeRequest"]["missing"] == 0
+    assert report["ecu"]["fault"] is None  # type: ignore[index]
+
+
+@pytest.mark.processes
+def test_run_processes_with_an_fmu_ecu(
+    yaw_fmu: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["--ecu-fmu", str(yaw_fmu), "--fmu-map", str(fmu_ecus.YAW_LAW_MAP)]
+    report = _run(tmp_path, capsys, *args)
+    assert report["mode"] == "realtime" and report["ecu_algorithm"] == f"fmu:{yaw_fmu.name}"
+    frames = report["frames"]
+    assert isinstance(frames, dict) and frames["ESP_BrakeRequest"]["sent"] >= 150
+    assert report["ecu"]["fault"] is None  # type: ignore[index]
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--ecu-fmu", "x.fmu"], "--ecu-fmu: needs --fmu-map too"),
+        (["--fmu-map", "m.toml"], "--fmu-map: needs --ecu-fmu too"),
+        (["--ecu-fmu", "x.fmu", "--fmu-map", "m.toml", "--ecu", "pd"], "do not give --ecu pd"),
+        (["--ecu-fmu", "missing.fmu", "--fmu-map", "m.toml"], "missing.fmu: no such FMU file"),
+    ],
+)
+@pytest.mark.parametrize("command", ["run", "ecu"])
+def test_fmu_options_are_checked_before_anything_runs(
+    command: str, args: list[str], expected: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    if "missing.fmu" in args:
+        pytest.importorskip("fmpy")
+    extra = ["--lockstep", "--out", str(tmp_path / "out")] if command == "run" else []
+    code = main([command, *extra, *args])
+    assert code == 1
+    assert expected in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_without_the_extra_the_options_name_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(sys.modules, "fmpy", None)  # import fmpy now fails
+    with pytest.raises(FmiError) as info:
+        EcuFmu(tmp_path / "ecu.fmu", tmp_path / "map.toml").check()
+    assert EXTRA in str(info.value) and "fmpy" in str(info.value)
