@@ -50,6 +50,7 @@ COMMANDS: tuple[Command, ...] = (
         "run the plant (car, sensors, hydraulic unit) on a CAN bus in real time",
     ),
     Command("ecu", "ecu", "run the ESP ECU on a CAN bus in real time"),
+    Command("export-fmu", "export_fmu", "export the plant as an FMI 2.0 co-simulation FMU"),
     Command("dump", "dump", "print live or logged CAN traffic, one decoded line per frame"),
     Command("scenarios", "scenarios", "list the scenarios"),
     Command("ecus", "ecus", "list the ECU algorithms and components --ecu and calibrations name"),

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import importlib
 import logging
 import shutil
+import sys
 import tempfile
 import weakref
 from collections.abc import Mapping, Sequence
@@ -24,6 +26,29 @@ log = logging.getLogger(__name__)
 
 NUMERIC_TYPES = ("Real", "Integer", "Boolean", "Enumeration")
 """FMI 2.0 types a map entry may use (String variables can only be parameters)."""
+
+
+_PINNED: list[object] = []
+
+
+def prepare_pythonfmu(unzipdir: str | Path) -> None:
+    """Call before each instantiation of an FMU built with pythonfmu (≤ 0.7) in a process;
+    does nothing for other FMUs.
+
+    pythonfmu's binary releases its Python module's namespace once too often when it creates
+    an instance (PythonFMU issue 228): the namespace is freed, so the next instance in the same
+    process fails ("module has no attribute ...") or memory is corrupted. Importing the module
+    first and holding one more reference to its namespace per instance keeps it alive."""
+    resources = Path(unzipdir) / "resources"
+    marker = resources / "slavemodule.txt"
+    if not marker.is_file():
+        return
+    name = marker.read_text().strip()
+    module = sys.modules.get(name)
+    if module is None:
+        sys.path.insert(0, str(resources))  # where pythonfmu's binary imports it from
+        module = importlib.import_module(name)
+    _PINNED.append(vars(module))
 
 
 @dataclass(frozen=True)
@@ -97,6 +122,7 @@ class Fmu:
                 instanceName=instance,
             )
             self._callbacks = self._logger_callbacks(fmi2)
+            prepare_pythonfmu(folder)
             self._fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:
             self._cleanup()
