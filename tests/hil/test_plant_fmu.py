@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import shutil
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -117,3 +118,12 @@ def test_export_fmu_names_a_wrong_vehicle(
     assert main(["export-fmu", "--plant", str(tmp_path / "p.fmu"), "--vehicle", "nope"]) == 1
     assert "nope" in capsys.readouterr().err
     assert not (tmp_path / "p.fmu").exists()
+
+
+def test_without_the_extra_export_fmu_names_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(sys.modules, "pythonfmu", None)  # import pythonfmu now fails
+    assert main(["export-fmu", "--plant", str(tmp_path / "p.fmu")]) == 1
+    err = capsys.readouterr().err
+    assert 'pip install "espsim[fmi]"' in err and "pythonfmu" in err

@@ -9,7 +9,7 @@ from pathlib import Path
 from espsim.ecu.calibration import Calibration
 from espsim.ecu.esp import EspInputs, EspOutputs, EspState
 
-FMU_SOURCES = Path(__file__).parent / "fmu"
+FMU_SOURCES = Path(__file__).parents[2] / "examples" / "fmu"
 sys.path.insert(0, str(FMU_SOURCES))  # yaw_law, as the FMU's resources folder holds it
 
 from yaw_law import law  # noqa: E402

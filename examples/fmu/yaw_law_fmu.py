@@ -1,4 +1,12 @@
-"""The yaw law of ``yaw_law.py`` as a co-simulation FMU (pythonfmu); built by the tests."""
+"""The yaw law of ``yaw_law.py`` as a co-simulation FMU. Build it with pythonfmu (the extra
+espsim[fmi] installs it)::
+
+    pythonfmu build -f examples/fmu/yaw_law_fmu.py examples/fmu/yaw_law.py -d build/fmu
+
+which writes build/fmu/YawLaw.fmu; run it as the ECU with its map::
+
+    espsim run --lockstep --ecu-fmu build/fmu/YawLaw.fmu --fmu-map examples/fmu/yaw_law.toml
+"""
 
 from __future__ import annotations
 
@@ -10,7 +18,7 @@ from yaw_law import law
 IN, OUT, DISCRETE = Fmi2Causality.input, Fmi2Causality.output, Fmi2Variability.discrete
 
 
-class EspsimTestYawLaw(Fmi2Slave):  # type: ignore[misc]
+class YawLaw(Fmi2Slave):  # type: ignore[misc]
     """Inputs in SI units and validity flags; outputs per wheel and the status."""
 
     def __init__(self, **kwargs: Any) -> None:

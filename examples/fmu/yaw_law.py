@@ -1,5 +1,6 @@
-"""A small yaw-rate ECU law in plain Python (no espsim): the same code runs as an espsim plug-in
-(:class:`fmu_ecus.YawLawEcu`) and inside an FMU built with pythonfmu (``yaw_law_fmu.py``)."""
+"""A small yaw-rate ECU law in plain Python (no espsim): the same code runs as an espsim
+plug-in (``YawLawEcu`` in tests/support/fmu_ecus.py) and inside an FMU built with pythonfmu
+(``yaw_law_fmu.py``)."""
 
 from __future__ import annotations
 
