@@ -78,6 +78,8 @@ COMPILED = [
     "hil/loop/clock.py",
     "hil/loop/lockstep.py",
     "hil/report/trace.py",
+    # the FMU ECU's node: every poll and cycle (the FMU's own calls go through fmpy's ctypes)
+    "hil/fmi/node.py",
 ]
 
 
