@@ -29,6 +29,8 @@ import can
 from espsim.dbc import Codec
 from espsim.dbc.errors import EspsimError
 from espsim.hil.bus.opening import low_latency
+from espsim.hil.fmi import EcuFmu
+from espsim.hil.loop.environment import plugin_environment
 from espsim.hil.loop.rig import DEFAULT_ECU, EXTERNAL_ECU
 from espsim.hil.loop.run import RunConfig, RunResult
 from espsim.hil.report.recorder import Recorder, open_log
@@ -204,6 +206,7 @@ def ecu_arguments(
     off: bool = False,
     summary: Path | None = None,
     ecu: str = DEFAULT_ECU,
+    fmu: EcuFmu | None = None,
 ) -> list[str]:
     """``espsim ecu`` arguments of a run's ECU process."""
     return [
@@ -211,23 +214,15 @@ def ecu_arguments(
         "--calibration",
         calibration,
         *(["--ecu", ecu] if ecu != DEFAULT_ECU else []),
+        *(
+            ["--ecu-fmu", str(fmu.fmu.resolve()), "--fmu-map", str(fmu.map.resolve())]
+            if fmu is not None
+            else []
+        ),
         *(["--off"] if off else []),
         *(["--summary", str(summary)] if summary is not None else []),
         *bus_arguments(bus),
     ]
-
-
-def plugin_environment(ecu: str) -> dict[str, str] | None:
-    """The environment of an ECU process that loads ``module:Class``: this process's
-    ``sys.path`` appended to ``PYTHONPATH``, so the child finds the module where this process
-    found it (a test's module, say). None (inherit) for other names."""
-    if ":" not in ecu:
-        return None
-    env = dict(os.environ)
-    paths = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
-    paths += [p for p in sys.path if p and os.path.isdir(p) and p not in paths]
-    env["PYTHONPATH"] = os.pathsep.join(paths)
-    return env
 
 
 def bus_arguments(config: dict[str, Any]) -> list[str]:
@@ -334,6 +329,7 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                             bus,
                             summary=work / "ecu.json",
                             ecu=cfg.ecu_name,
+                            fmu=cfg.ecu_fmu,
                         ),
                         work,
                         env=plugin_environment(cfg.ecu_name),

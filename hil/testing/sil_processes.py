@@ -23,8 +23,9 @@ from espsim.ecu.plugins import reference as plugin_reference
 from espsim.hil.bus.gateway import Gateway
 from espsim.hil.bus.opening import low_latency
 from espsim.hil.bus.server import BusServer
+from espsim.hil.loop.environment import plugin_environment
 from espsim.hil.loop.external import DEFAULT_WAIT_S, ExternalEcu, wait_for_ecu
-from espsim.hil.loop.processes import Child, ecu_arguments, plant_arguments, plugin_environment
+from espsim.hil.loop.processes import Child, ecu_arguments, plant_arguments
 from espsim.hil.loop.rig import default_calibration
 from espsim.hil.report.recorder import Recorder
 from espsim.hil.testing.sil import RigParts, SilConfig
