@@ -1,4 +1,4 @@
-"""A virtual CAN bus served over TCP in the socketcand protocol (raw mode).
+"""A virtual CAN bus served over TCP in the socketcand protocol, as the real daemon speaks it.
 
 Separate processes — espsim's nodes, ``python -m can.logger``, ``python -m can.viewer``,
 ``cantools monitor`` — share one bus through python-can's built-in ``socketcand`` client:
@@ -7,19 +7,27 @@ bus, so one server carries many independent buses.
 
 It follows python-can's client exactly (the lines: :mod:`espsim.hil.bus.protocol`): each
 handshake reply alone, no frame before ``rawmode`` is acknowledged. A frame goes to every other
-client on its channel (like SocketCAN, not back to its sender).
+client on its channel (like SocketCAN, not back to its sender): in raw mode all of them, in BCM
+mode (the daemon's default after ``open``) those its filters pass (:mod:`espsim.hil.bus.session`,
+:mod:`espsim.hil.bus.bcm`). Cyclic sends, throttles and statistics run on the server's
+``clock`` (a test may pass its own and step it, then :meth:`BusServer.wake` the loop).
 
 Frames are timestamped when the kernel received them (``SO_TIMESTAMPNS`` on Linux), not when
 the server got round to reading them: a server woken late by the scheduler does not shift the
 times in the logs, and the jitter measured from them is the senders'. Elsewhere, the time of
 the read.
 
-A client that sends garbage, falls behind by more than ``max_backlog`` bytes, or disconnects
-mid-frame is dropped without affecting the others. Every frame in and out is counted; ``taps``
-see each frame delivered (:mod:`espsim.hil.bus.tap` records them).
+A bad or unknown command is answered ``< error … >`` and the session goes on; garbage outside
+``< >`` is skipped. A client that falls behind by more than ``max_backlog`` bytes, or
+disconnects mid-frame, is dropped without affecting the others; a failure while serving one
+client drops that client, never the server. When accepting fails (no file descriptors left)
+the listener rests, 50 ms doubling up to 1 s, instead of spinning. Every frame in and out is
+counted; ``taps`` see each frame delivered (:mod:`espsim.hil.bus.tap` records them).
 
 With ``bitrate`` the bus is modelled (:mod:`espsim.hil.bus.wire`, given the time by this
-loop): arbitration, real frame times, bus load, injected error frames.
+loop): arbitration, real frame times, bus load, injected error frames; at most
+:data:`~espsim.hil.bus.session.MAX_QUEUED` frames of one client wait for the wire (more are
+refused, like the kernel's full transmit queue).
 """
 
 from __future__ import annotations
@@ -32,10 +40,10 @@ import socket
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 from espsim.hil.bus import kernel_time, protocol
+from espsim.hil.bus.session import ChannelStats, Client, Sessions
 from espsim.hil.bus.wire import Delivered, Wire
 
 log = logging.getLogger(__name__)
@@ -44,35 +52,14 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 29536
 _QUICKACK: int | None = getattr(socket, "TCP_QUICKACK", None)
 Tap = Callable[[str, int, bool, bytes, float], None]
+BACKOFF_S = (0.05, 1.0)
+"""s: the first and the longest rest of the listener after a failed accept."""
 
 
-@dataclass
-class Client:
-    sock: socket.socket
-    address: tuple[Any, ...]
-    number: int
-    state: protocol.State = "hello"
-    channel: str | None = None
-    inbuf: bytearray = field(default_factory=bytearray)
-    outbuf: bytearray = field(default_factory=bytearray)
-    frames_in: int = 0
-    frames_out: int = 0
-    writing: bool = False
-    """Registered for write readiness (output waiting)."""
-
-    @property
-    def name(self) -> str:
-        return f"client {self.number} {self.address[0]}:{self.address[1]}"
-
-
-@dataclass
-class ChannelStats:
-    frames_in: int = 0
-    frames_out: int = 0
-
-
-class BusServer:
-    """Serve virtual CAN buses to socketcand clients; ``serve_forever`` or ``start`` a thread."""
+class BusServer(Sessions):
+    """Serve virtual CAN buses to socketcand clients; ``serve_forever`` or ``start`` a thread.
+    ``clock``: s since the epoch for timers and frame times (kernel receive times are used
+    only with the default, ``time.time``)."""
 
     def __init__(
         self,
@@ -82,12 +69,19 @@ class BusServer:
         error_rate: float = 0.0,
         seed: int = 0,
         max_backlog: int = 4 * 1024 * 1024,
+        clock: Callable[[], float] = time.time,
     ) -> None:
         if host not in ("127.0.0.1", "localhost", "::1"):
             log.warning("bus server binds %s: reachable from other hosts", host)
         self.bitrate = bitrate
         self.error_rate = error_rate
         self.max_backlog = max_backlog
+        self._clock = clock
+        self._kernel_stamps = clock is time.time
+        self.accept_errors = 0
+        self._backoff = 0.0
+        self._accept_resume: float | None = None
+        """time.monotonic() at which the resting listener accepts again."""
         self._rng = random.Random(seed)
         self._listener = socket.create_server((host, port), reuse_port=False)
         self._listener.setblocking(False)
@@ -117,10 +111,14 @@ class BusServer:
         self._thread.start()
         return self
 
-    def stop(self) -> None:
-        self._stop.set()
+    def wake(self) -> None:
+        """Make the loop run a round now (after stepping a test's clock)."""
         with contextlib.suppress(OSError):
             self._wake_w.send(b"x")
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.wake()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
         self.close()
@@ -171,11 +169,15 @@ class BusServer:
                 {
                     "client": c.name,
                     "channel": c.channel,
+                    "mode": c.mode,
                     "frames_in": c.frames_in,
                     "frames_out": c.frames_out,
+                    "errors": c.errors,
+                    "tx_dropped": c.tx_dropped,
                 }
                 for c in self._clients.values()
             ],
+            "accept_errors": self.accept_errors,
             "dropped_clients": list(self.dropped_clients),
         }
 
@@ -186,7 +188,10 @@ class BusServer:
                 timeout = self._next_timeout()
             ready = self._selector.select(timeout)
             with self._lock:
-                self._handle(ready)
+                try:
+                    self._handle(ready)
+                except Exception:  # no client's input may end the server
+                    log.exception("bus server round failed; serving on")
 
     def _handle(self, ready: list[tuple[selectors.SelectorKey, int]]) -> None:
         """One round of the loop: the ready sockets, the bus models, pending output."""
@@ -200,28 +205,48 @@ class BusServer:
                 client: Client = key.data
                 if client.sock.fileno() < 0:
                     continue
-                if events & selectors.EVENT_READ:
-                    self._read(client)
-                if events & selectors.EVENT_WRITE and client.number in self._clients:
-                    self._flush(client)
+                try:
+                    if events & selectors.EVENT_READ:
+                        self._read(client)
+                    if events & selectors.EVENT_WRITE and client.number in self._clients:
+                        self._flush(client)
+                except Exception as exc:  # a bug one client's input found: drop that client
+                    log.exception("serving %s failed", client.name)
+                    self._drop(client, f"server error: {exc!r}")
+        now = self._clock()
+        self._run_timers(now)
         if self._models:
-            self._advance_models(time.time())
+            self._advance_models(now)
+        if self._accept_resume is not None and time.monotonic() >= self._accept_resume:
+            self._accept_resume = None
+            self._selector.register(self._listener, selectors.EVENT_READ, None)
         for client in list(self._clients.values()):
             if client.outbuf:
                 self._flush(client)
 
-    def _next_timeout(self) -> float | None:
-        if not self._models:
-            return 0.5
-        now = time.time()
+    def _next_timeout(self) -> float:
+        now = self._clock()
         waits = [w for m in self._models.values() if (w := m.wait(now)) is not None]
+        if (at := self._timer_deadline()) is not None:
+            waits.append(at - now)
+        if self._accept_resume is not None:
+            waits.append(self._accept_resume - time.monotonic())
         return max(0.0, min(waits)) if waits else 0.5
 
     def _accept(self) -> None:
         try:
             sock, address = self._listener.accept()
-        except OSError:
+        except (BlockingIOError, InterruptedError):
             return
+        except OSError as exc:  # EMFILE, ENFILE, ENOBUFS...: rest instead of spinning
+            self.accept_errors += 1
+            self._backoff = min(max(2 * self._backoff, BACKOFF_S[0]), BACKOFF_S[1])
+            if self.accept_errors == 1 or self._backoff == BACKOFF_S[1]:
+                log.warning("accept failed (%s): resting %.2f s", exc, self._backoff)
+            self._selector.unregister(self._listener)
+            self._accept_resume = time.monotonic() + self._backoff
+            return
+        self._backoff = 0.0
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         kernel_time.enable(sock)
@@ -251,69 +276,33 @@ class BusServer:
             with contextlib.suppress(OSError):
                 client.sock.setsockopt(socket.IPPROTO_TCP, _QUICKACK, 1)
         client.inbuf += chunk
-        received = kernel_time.of(ancillary)
-        try:
-            self._parse(client, time.time() if received is None else received)
-        except protocol.ProtocolError as exc:
-            self._drop(client, str(exc))
+        received = kernel_time.of(ancillary) if self._kernel_stamps else None
+        self._parse(client, self._clock() if received is None else received)
 
     def _parse(self, client: Client, now: float) -> None:
-        """Every complete command in the client's input; ``now``: when it arrived (s)."""
+        """Every complete command in the client's input; ``now``: when it arrived (s). A bad
+        one is answered and skipped."""
         buf = client.inbuf
         pos = 0
-        while True:
-            words, pos = protocol.next_command(buf, pos)
+        while client.number in self._clients:
+            try:
+                words, pos = protocol.next_command(buf, pos)
+            except protocol.ProtocolError as exc:  # an unclosed command too long to keep
+                self._answer(client, exc.reply)
+                pos = protocol.discard(buf, pos)
+                continue
             if words is None:
                 break
-            self._command(client, words, now)
+            try:
+                self._command(client, words, now)
+            except protocol.ProtocolError as exc:
+                self._answer(client, exc.reply)
         del buf[:pos]
 
-    def _command(self, client: Client, words: list[bytes], now: float) -> None:
-        command = protocol.parse_command(words, client.state)
-        if type(command) is protocol.Send:  # the hot path: a frame
-            client.frames_in += 1
-            assert client.channel is not None
-            self.channels[client.channel].frames_in += 1
-            ident, extended, data = command
-            if self.bitrate:
-                self._model(client.channel).push(ident, extended, data, client, now)
-            else:
-                self._deliver(client.channel, client, ident, extended, data, now)
-        elif isinstance(command, protocol.Open):
-            client.channel = command.channel
-            client.state = "open"
-            self.channels.setdefault(client.channel, ChannelStats())
-            self._reply(client, protocol.OK)
-        elif isinstance(command, protocol.RawMode):
-            client.state = "raw"
-            self._reply(client, protocol.OK)
-        elif isinstance(command, protocol.Echo):
-            self._reply(client, protocol.ECHO)
-
-    def _deliver(
-        self,
-        channel: str,
-        sender: Client | None,
-        arbitration_id: int,
-        extended: bool,
-        data: bytes,
-        stamp: float,
-    ) -> None:
-        line = protocol.format_frame(arbitration_id, extended, data, stamp)
-        for tap in self.taps:
-            tap(channel, arbitration_id, extended, data, stamp)
-        stats = self.channels[channel]
-        for other in self._clients.values():
-            if other is not sender and other.state == "raw" and other.channel == channel:
-                other.outbuf += line
-                other.frames_out += 1
-                stats.frames_out += 1
-
-    def _deliver_error(self, channel: str, stamp: float) -> None:
-        line = protocol.format_error(stamp)
-        for other in self._clients.values():
-            if other.state == "raw" and other.channel == channel:
-                other.outbuf += line
+    def _answer(self, client: Client, reply: bytes) -> None:
+        client.errors += 1
+        log.debug("%s: %s", client.name, reply.decode("ascii", "replace"))
+        self._reply(client, reply)
 
     # -- the modelled wire --------------------------------------------------------------------
     def _model(self, channel: str) -> Wire[Client]:
@@ -331,6 +320,7 @@ class BusServer:
             for event in model.advance(now):
                 if isinstance(event, Delivered):
                     frame = event.frame
+                    frame.sender.queued -= 1
                     self._deliver(
                         channel,
                         frame.sender,

@@ -151,32 +151,34 @@ def test_no_frame_before_rawmode_is_acknowledged(server: BusServer) -> None:
 
 
 @pytest.mark.parametrize(
-    "garbage",
+    ("garbage", "reply"),
     [
-        b"hello world\n",
-        b"< send 12 >",
-        b"< send 7FF 9 1 2 3 4 5 6 7 8 9 >",
-        b"< send 800 1 0 >",
-        b"< frobnicate >",
-        b"<" + b"x" * 400,
+        (b"hello world\n", b""),
+        (b"< send 12 >", b"< error syntax error in send command >"),
+        (b"< send 7FF 9 1 2 3 4 5 6 7 8 9 >", b"< error syntax error in send command >"),
+        (b"< send 800 1 0 >", b"< error syntax error in send command >"),
+        (b"< frobnicate >", b"< error unknown command >"),
+        (b"<" + b"x" * 9000, b"< error command too long >"),
     ],
 )
-def test_a_client_sending_garbage_is_dropped_others_unaffected(
-    server: BusServer, garbage: bytes
+def test_a_client_sending_garbage_is_answered_and_kept_others_unaffected(
+    server: BusServer, garbage: bytes, reply: bytes
 ) -> None:
     a, b = _client(server), _client(server)
     bad = _raw(server)
     try:
         _handshake(bad)
-        bad.sendall(garbage)
-        deadline = time.time() + 2.0
-        while not server.dropped_clients and time.time() < deadline:
-            time.sleep(0.01)
-        assert len(server.dropped_clients) == 1
-        assert bad.recv(64) == b""  # closed by the server
+        bad.sendall(garbage + b"< echo >")
+        got = b""
+        while not got.endswith(b"< echo >"):
+            got += bad.recv(256)
+        assert got == reply + b"< echo >"  # answered, and the session goes on
+        assert not server.dropped_clients
         a.send(can.Message(arbitration_id=0x20, data=b"\x05", is_extended_id=False))
         msg = b.recv(2.0)
         assert msg is not None and msg.arbitration_id == 0x20
+        line = bad.recv(256)
+        assert line.startswith(b"< frame 020 ")
     finally:
         bad.close()
         a.shutdown()
