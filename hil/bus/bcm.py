@@ -37,8 +37,18 @@ class TxJob:
     data: bytes
     interval: float
     """s; 0: no timer."""
-    next_at: float | None = None
-    """s: the next cyclic send."""
+    started: float = 0.0
+    """s: when the timer started."""
+    cycles: int = 0
+    """Intervals since then; the next send is due at ``started + (cycles + 1) * interval``
+    (no rounding error builds up)."""
+
+    @property
+    def next_at(self) -> float | None:
+        """s: the next cyclic send; None without a timer."""
+        if self.interval <= 0:
+            return None
+        return self.started + (self.cycles + 1) * self.interval
 
 
 @dataclass
@@ -70,9 +80,7 @@ class Bcm:
     def add(self, command: Add, now: float) -> Frame:
         """A send job; the frame to send now."""
         key = (command.arbitration_id, command.extended)
-        interval = command.interval
-        next_at = now + interval if interval > 0 else None
-        self.jobs[key] = TxJob(*key, command.data, interval, next_at)
+        self.jobs[key] = TxJob(*key, command.data, command.interval, now)
         return (*key, command.data, now)
 
     def update(self, command: Update) -> None:
@@ -101,13 +109,12 @@ class Bcm:
         sends: list[Frame] = []
         for job in self.jobs.values():
             fired = 0
-            while job.next_at is not None and job.next_at <= now:
+            while (at := job.next_at) is not None and at <= now:
                 if fired == MAX_CATCH_UP:  # skip ahead past what cannot be made up for
-                    missed = int((now - job.next_at) / job.interval) + 1
-                    job.next_at += missed * job.interval
+                    job.cycles = int((now - job.started) / job.interval)
                     break
-                sends.append((job.arbitration_id, job.extended, job.data, job.next_at))
-                job.next_at += job.interval
+                sends.append((job.arbitration_id, job.extended, job.data, at))
+                job.cycles += 1
                 fired += 1
         passed: list[Frame] = []
         for rx in self.filters.values():

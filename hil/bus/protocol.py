@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal, NamedTuple
 
 MAX_COMMAND = 2 * 4095 + 100
@@ -52,6 +53,11 @@ SWITCHES: dict[bytes, Mode] = {b"rawmode": "raw", b"bcmmode": "bcm", b"controlmo
 
 _HEX = re.compile(rb"[0-9A-Fa-f]+\Z")
 _DEC = re.compile(rb"[0-9]+\Z")
+_DIGITS = "0123456789abcdefABCDEF"
+_BYTE = {d.encode(): int(d, 16) for d in _DIGITS} | {
+    (hi + lo).encode(): int(hi + lo, 16) for hi in _DIGITS for lo in _DIGITS
+}
+"""Every data-byte word the daemon's ``%hhx`` reads (one or two hex digits): its value."""
 
 
 class ProtocolError(Exception):
@@ -176,6 +182,7 @@ def discard(buf: bytes | bytearray, pos: int) -> int:
     return len(buf) if following == -1 else following
 
 
+@lru_cache(maxsize=4096)  # a bus carries few IDs: most frames find theirs here
 def parse_id(word: bytes) -> tuple[int, bool]:
     """An ID word as the daemon reads it: hex; extended with exactly 8 digits (bit 31, the EFF
     flag, masked), otherwise standard. ValueError if not hex or out of range for its kind."""
@@ -199,9 +206,10 @@ def _decimal(word: bytes, limit: int) -> int:
 
 
 def _bytes(words: list[bytes]) -> bytes:
-    if not all(len(w) <= 2 and _HEX.match(w) for w in words):
-        raise ValueError(words)
-    return bytes(int(w, 16) for w in words)
+    try:
+        return bytes(map(_BYTE.__getitem__, words))
+    except KeyError:
+        raise ValueError(words) from None
 
 
 def _frame(words: list[bytes]) -> tuple[int, bool, bytes]:

@@ -326,3 +326,14 @@ def test_an_error_frame_in_raw_mode_is_a_protocol_violation_without_the_flag(
         finally:
             tx.close()
             rx.close()
+
+
+def test_bcm_jobs_per_client_are_bounded(server: BusServer, peers: list[Peer]) -> None:
+    from espsim.hil.bus.bcm import MAX_JOBS
+
+    a = _peer(server, peers).opened()
+    a.send(b"".join(b"< subscribe 0 0 %08X >" % i for i in range(MAX_JOBS)))
+    a.sync()
+    assert a.ask(b"< subscribe 0 0 1FFFFFFF >") == b"< error too many jobs >"
+    a.send(b"< subscribe 1 0 00000000 >")  # replacing one of its own is fine
+    a.sync()
