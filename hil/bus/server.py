@@ -79,6 +79,8 @@ class BusServer(Sessions):
         self._clock = clock
         self._kernel_stamps = clock is time.time
         self.accept_errors = 0
+        self.failures = 0
+        """Rounds or clients whose handling raised (logged; the server served on)."""
         self._backoff = 0.0
         self._accept_resume: float | None = None
         """time.monotonic() at which the resting listener accepts again."""
@@ -178,6 +180,7 @@ class BusServer(Sessions):
                 for c in self._clients.values()
             ],
             "accept_errors": self.accept_errors,
+            "server_errors": self.failures,
             "dropped_clients": list(self.dropped_clients),
         }
 
@@ -191,6 +194,7 @@ class BusServer(Sessions):
                 try:
                     self._handle(ready)
                 except Exception:  # no client's input may end the server
+                    self.failures += 1
                     log.exception("bus server round failed; serving on")
 
     def _handle(self, ready: list[tuple[selectors.SelectorKey, int]]) -> None:
@@ -211,6 +215,7 @@ class BusServer(Sessions):
                     if events & selectors.EVENT_WRITE and client.number in self._clients:
                         self._flush(client)
                 except Exception as exc:  # a bug one client's input found: drop that client
+                    self.failures += 1
                     log.exception("serving %s failed", client.name)
                     self._drop(client, f"server error: {exc!r}")
         now = self._clock()

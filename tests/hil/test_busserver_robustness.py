@@ -57,6 +57,7 @@ def test_a_failing_client_is_dropped_and_the_server_serves_on(
         tx.send(b"< send 0A0 0 >")
         assert rx.words().startswith(b"< frame 0A0 ")
         assert "server error" in srv.stats()["dropped_clients"][0]["reason"]
+        assert srv.stats()["server_errors"] == 1
         for p in (rx, bad, tx):
             p.close()
 
@@ -161,6 +162,7 @@ def test_random_streams_cut_anywhere_never_stop_the_server(
         while not line.startswith(b"< frame 5A5 "):  # the wild client's frames come first
             line = rx.words()
         assert srv._thread is not None and srv._thread.is_alive()
+        assert srv.failures == 0  # nothing raised, not even caught
     finally:
         wild.close()
         rx.close()
