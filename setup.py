@@ -59,6 +59,7 @@ COMPILED = [
     "ecu/tcs.py",
     # the plant: every 1 ms step
     "plant/driver.py",
+    "plant/converter.py",
     "plant/drivetrain.py",
     "plant/ems.py",
     "plant/hydraulics.py",

@@ -232,7 +232,7 @@ class Traction:
         non_negative, "bar", "inactive while the master cylinder is above this", 2.0
     )
     target_slip: float = param(
-        between(0.0, 1.0), "-", "the engine holds the mean slip here (at no acceleration)", 0.015
+        between(0.0, 1.0), "-", "the engine holds the mean slip here (at no acceleration)", 0.025
     )
     target_slip_per_mps2: float = param(
         non_negative, "s²/m", "the target grows with the car's acceleration (a grip measure)", 0.005
@@ -242,15 +242,40 @@ class Traction:
         positive, "s", "time constant of the reference speed's derivative", 0.1
     )
     engine_gain_pct: float = param(
-        non_negative, "%", "torque reduction per unit of slip above the target (P)", 200.0
+        non_negative, "%", "torque reduction per unit of slip above the target (P)", 425.0
     )
     engine_integral_pct_per_s: float = param(
         non_negative, "%/s", "reduction rate per unit of slip error (I)", 2000.0
     )
     fast_cut_slip: float = param(
-        between(0.0, 1.0), "-", "beyond it the proportional cut is kept (integrator set)", 0.2
+        between(0.0, 1.0), "-", "beyond it the proportional cut is kept (integrator set)", 0.06
+    )
+    engine_slip_filter_s: float = param(
+        non_negative, "s", "low-pass on the mean slip the PI sees (0: none; not the fast cut)", 0.03
+    )
+    engine_brake_limit_bar: float = param(
+        positive,
+        "bar",
+        "a spinning wheel's brake above this cuts the engine too (its excess over max_brake_bar "
+        "counts as slip error): the differential would pass the high-μ wheel more than it grips",
+        30.0,
+    )
+    engine_release_share: float = param(
+        between(0.0, 1.0), "-", "the integrator gives torque back at this share of its rate", 0.2
     )
     max_reduction_pct: float = param(between(0.0, 100.0), "%", "reduction at most", 100.0)
+    axle_brake_slip: float = param(
+        between(0.0, 10.0),
+        "-",
+        "with the engine's cut at its limit, both driven wheels are braked above this mean slip",
+        0.2,
+    )
+    axle_brake_gain_bar: float = param(
+        non_negative, "bar", "the axle brake's pressure per unit of slip above it (P; 0: off)", 20.0
+    )
+    axle_brake_integral_bar_per_s: float = param(
+        non_negative, "bar/s", "the axle brake's rate per unit of slip error (I)", 200.0
+    )
     brake_entry_slip_difference: float = param(
         between(0.0, 1.0),
         "-",
@@ -264,13 +289,13 @@ class Traction:
         between(0.0, 1.0), "-", "the brake holds the spinning wheel this far above the other", 0.02
     )
     brake_gain_bar: float = param(
-        non_negative, "bar", "brake pressure per unit of slip above its target (P)", 20.0
+        non_negative, "bar", "brake pressure per unit of slip above its target (P)", 50.0
     )
     brake_integral_bar_per_s: float = param(
-        non_negative, "bar/s", "pressure rate per unit of slip error (I)", 300.0
+        non_negative, "bar/s", "pressure rate per unit of slip error (I)", 600.0
     )
     brake_release_share: float = param(
-        between(0.0, 1.0), "-", "the integrator releases at this share of its build rate", 0.1
+        between(0.0, 1.0), "-", "the integrator releases at this share of its build rate", 0.3
     )
     max_brake_bar: float = param(positive, "bar", "brake target at most", 100.0)
     brake_max_speed_mps: float = param(

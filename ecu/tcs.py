@@ -116,6 +116,15 @@ class TractionControl:
         self.channels = [BrakeChannel(cal) for _ in range(4)]
         self.integral = 0.0
         """%: the engine controller's integrator."""
+        self.axle_integral = 0.0
+        """bar: the axle brake's integrator."""
+        self.filtered_slip = 0.0
+        """The engine PI's low-passed mean slip, −."""
+        self.axle_bar = 0.0
+        """bar: the axle brake's pressure of the last cycle (0: released)."""
+        pairs = [w for pair in self.axles for w in pair]
+        self.driven: Flags = (0 in pairs, 1 in pairs, 2 in pairs, 3 in pairs)
+        """The driven wheels (FL FR RL RR)."""
         self.reduction_pct = 0.0
         """%: the torque reduction of the last cycle."""
         self.slips: Wheels = (0.0, 0.0, 0.0, 0.0)
@@ -135,7 +144,7 @@ class TractionControl:
         """Release every wheel and give the driver's torque back."""
         for channel in self.channels:
             channel.release()
-        self.integral = 0.0
+        self.integral = self.axle_integral = self.axle_bar = 0.0
         self.reduction_pct = 0.0
 
     def step(
@@ -194,8 +203,18 @@ class TractionControl:
                 counted += max(0.0, slip) if channel.active else slip  # braked: no torque back
         mean = counted / (2.0 * len(self.axles))
         self.engine_slip = mean
-        self.reduction_pct = self._engine(dt, mean)
+        braking = any(channel.active for channel in channels)
+        brake_bar = max(targets)
+        self.reduction_pct = self._engine(dt, mean, braking, brake_bar)
+        axle = self._axle_brake(dt, mean) if brake_allowed else self._axle_release()
+        if axle > 0.0:
+            for left, right in self.axles:
+                targets[left] = max(targets[left], axle)
+                targets[right] = max(targets[right], axle)
         c = (channels[0].active, channels[1].active, channels[2].active, channels[3].active)
+        if axle > 0.0:
+            driven = self.driven
+            c = (c[0] or driven[0], c[1] or driven[1], c[2] or driven[2], c[3] or driven[3])
         return TcsCommand(
             c,
             (
@@ -207,20 +226,53 @@ class TractionControl:
             self.reduction_pct,
         )
 
-    def _engine(self, dt: float, mean_slip: float) -> float:
+    def _engine(self, dt: float, mean_slip: float, braking: bool, brake_bar: float) -> float:
         """The engine controller's torque reduction (%) for the mean driven slip."""
         cal = self.cal
         limit = cal.max_reduction_pct
         target = cal.target_slip + cal.target_slip_per_mps2 * max(0.0, self.acceleration)
         self.target_slip = target = min(target, cal.max_target_slip)
-        error = mean_slip - target
+        slip = mean_slip
+        if cal.engine_slip_filter_s > 0.0:
+            weight = min(1.0, dt / cal.engine_slip_filter_s)
+            self.filtered_slip = slip = (
+                self.filtered_slip + (mean_slip - self.filtered_slip) * weight
+            )
+        error = slip - target
+        if brake_bar > cal.engine_brake_limit_bar:
+            error = max(error, (brake_bar - cal.engine_brake_limit_bar) / cal.max_brake_bar)
         proportional = cal.engine_gain_pct * error
-        integral = self.integral + cal.engine_integral_pct_per_s * error * dt
+        rate = cal.engine_integral_pct_per_s
+        if error < 0.0 and not braking:  # the brake holds a single spinning wheel (split μ)
+            rate *= cal.engine_release_share
+        integral = self.integral + rate * error * dt
         if mean_slip > cal.fast_cut_slip:
             integral = max(integral, proportional)
         integral = min(limit, max(0.0, integral))
         self.integral = integral
         return min(limit, max(0.0, proportional + integral))
+
+    def _axle_brake(self, dt: float, mean_slip: float) -> float:
+        """The axle brake's pressure on every driven wheel (bar; 0: released): a PI on the mean
+        slip above ``axle_brake_slip`` that builds only while the engine's cut is at its limit
+        (the converter's creep torque can hold a spin on ice) and releases at its full rate
+        (held on, it would eat the creep torque and stop the car)."""
+        cal = self.cal
+        error = mean_slip - cal.axle_brake_slip
+        rate = cal.axle_brake_integral_bar_per_s
+        if error >= 0.0 and self.reduction_pct < cal.max_reduction_pct:
+            rate = 0.0  # the engine still has authority
+        integral = min(cal.max_brake_bar, max(0.0, self.axle_integral + rate * error * dt))
+        self.axle_integral = integral
+        if integral <= 0.0:
+            self.axle_bar = 0.0
+            return 0.0
+        self.axle_bar = min(cal.max_brake_bar, max(0.0, cal.axle_brake_gain_bar * error + integral))
+        return self.axle_bar
+
+    def _axle_release(self) -> float:
+        self.axle_integral = self.axle_bar = 0.0
+        return 0.0
 
     @property
     def engine_active(self) -> bool:

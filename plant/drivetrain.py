@@ -1,18 +1,29 @@
-"""Engine and driveline: accelerator pedal → engine torque → wheel torques. Pure, plain floats.
+"""Engine and driveline: accelerator pedal → engine torque → torque converter → wheels. Pure.
 
 The vehicle file's ``[drivetrain]`` section (:class:`plant.vehicle.Drivetrain`) sets it up:
 
-- **Engine speed** n (rad/s) follows the driven wheels: ω_driven × gear × final drive, where
+- **Engine speed** n (rad/s) is a state: ``engine_inertia_kgm2`` (crank, flywheel or
+  flexplate and the converter's pump) spun by the engine's torque against the converter's pump
+  torque, J_e·ṅ = T_e − T_p(n, ω_t), integrated linearly implicitly in n. An ideal idle
+  governor holds n ≥ idle (the engine never stalls).
+- **Torque converter** (:mod:`plant.converter`, no lock-up): the launch device between the
+  engine and the gearbox; it slips at standstill (stall speed where T_full = T_p, torque ×
+  ``converter_stall_torque_ratio``) and couples the engine to the wheels ever more tightly as
+  the turbine catches up. Its turbine turns at ω_t = ω_driven × gear × final drive, where
   ω_driven is the mean of the driven axle's two wheels (open differential), and for AWD the
   torque-weighted mean of both axles' means (a planetary centre differential with a fixed split
-  turns at s·ω_front + (1 − s)·ω_rear). Below idle the launch clutch slips: n is held at idle and
-  the clutch passes only positive (driving) torque. Engine inertia is not modelled (the
-  wheels spin up against their own inertia only).
+  turns at s·ω_front + (1 − s)·ω_rear).
+- **Driveline inertia**: ``driveline_inertia_kgm2`` (turbine, gearbox input and gears, taken at
+  the gearbox input) turns with the driven wheels; at them it weighs J_d·ratio² (ratio = gear ×
+  final drive: 0.05 kg·m² is 9 kg·m² in the sedan's first gear). The vehicle model integrates it
+  with the driven wheels (:class:`plant.models.state.Driveline`): a spinning wheel also spins up
+  this inertia, through the open differential, and the converter's torque falls as it does.
 - **Gearbox**: an automatic with ``gear_ratios`` (first gear first). After each step it shifts
-  up one gear when n > ``upshift_rpm`` and down one when n < ``downshift_rpm``, at most once per
-  ``SHIFT_INTERVAL_S`` (spinning wheels that slow after an upshift do not make it hunt); a shift
-  is instant (no torque interruption) and the engaged gear starts as the highest that keeps
-  the engine above ``downshift_rpm`` at the initial wheel speed (first gear from standstill).
+  up one gear when the engine turns faster than ``upshift_rpm`` and down one when the turbine
+  turns slower than ``downshift_rpm``, at most once per ``SHIFT_INTERVAL_S`` (spinning wheels
+  that slow after an upshift do not make it hunt); a shift is instant (no torque interruption)
+  and the engaged gear starts as the highest that keeps the turbine above ``downshift_rpm`` at
+  the initial wheel speed (first gear from standstill), the engine at that speed (or idle).
 - **Full-load torque** T_full(n): from half of ``max_torque_nm`` at idle linearly up to it at
   ``max_torque_from_rpm``, then flat; at most P_max/n; faded linearly to 0 over the last 5 % below
   ``max_rpm`` (the rev limiter).
@@ -22,15 +33,17 @@ The vehicle file's ``[drivetrain]`` section (:class:`plant.vehicle.Drivetrain`) 
 - **Driver's torque** (the pedal map): T_drag + pedal/100 · (T_full − T_drag).
 - **Actual torque** follows the target (the driver's torque, or less when the ESP asks for a
   reduction) with a first-order lag ``torque_lag_s``, and never exceeds T_full(n).
-- **Wheels**: T_engine × gear × final × efficiency, split FWD (front 100 %), RWD (rear 100 %)
-  or AWD (``awd_front_share`` front), half to each wheel of an axle (open differential).
+- **Wheels**: T_t × gear × final × efficiency into the driveline, split FWD (front 100 %), RWD
+  (rear 100 %) or AWD (``awd_front_share`` front), half to each wheel of an axle (open
+  differential).
 """
 
 from __future__ import annotations
 
 import math
 
-from espsim.plant.models.state import Wheels
+from espsim.plant.converter import capacity_at_stall, converter
+from espsim.plant.models.state import Driveline, Wheels
 from espsim.plant.vehicle import Drivetrain as DrivetrainParams
 
 RAD_S_PER_RPM = math.pi / 30.0
@@ -42,7 +55,7 @@ LIMITER_BAND = 0.05
 
 
 class Drivetrain:
-    """The engine's state (its torque) and the fixed driveline between it and the wheels."""
+    """The engine's state (its torque and speed) and the driveline between it and the wheels."""
 
     def __init__(self, params: DrivetrainParams) -> None:
         self.params = params
@@ -52,7 +65,9 @@ class Drivetrain:
         """The engaged gear, 1 = first."""
         self.ratio = self.ratios[0]
         self.wheel_gain = self.ratio * params.efficiency
-        """Wheel torque (sum of all wheels) per N·m of engine torque, in the engaged gear."""
+        """Wheel torque (sum of all wheels) per N·m of turbine torque, in the engaged gear."""
+        self.inertia = params.driveline_inertia_kgm2 * self.ratio * self.ratio
+        """kg·m²: the driveline's inertia at the driven wheels in the engaged gear."""
         self._since_shift = SHIFT_INTERVAL_S
         """s since the last shift."""
         self.upshift = params.upshift_rpm * RAD_S_PER_RPM
@@ -65,17 +80,24 @@ class Drivetrain:
             share = params.awd_front_share
             front = 0.5 if share is None else share
         self.front_share = front
+        f, r = 0.5 * front, 0.5 * (1.0 - front)
+        self.shares: Wheels = (f, f, r, r)
+        """Each wheel's share of the driveline's torque (open differentials)."""
         self.idle = params.idle_rpm * RAD_S_PER_RPM
         self.full_from = params.max_torque_from_rpm * RAD_S_PER_RPM
         self.limit = params.max_rpm * RAD_S_PER_RPM
         self.fade_from = self.limit * (1.0 - LIMITER_BAND)
         self.max_power = params.max_power_kw * 1000.0
+        self.capacity = capacity_at_stall(params.converter_k_factor)
+        """C₀, N·m/(rad/s)²."""
         self.torque_nm = 0.0
         """Actual engine torque, N·m (negative: drag)."""
         self.driver_nm = 0.0
         """The driver's requested torque of the last step, N·m."""
         self.speed = self.idle
-        """Engine speed of the last step, rad/s."""
+        """Engine speed, rad/s (a state)."""
+        self.turbine_nm = 0.0
+        """The converter's turbine torque of the last step, N·m."""
         self.pedal_pct = 0.0
         """Accelerator pedal of the last step, %."""
 
@@ -85,36 +107,40 @@ class Drivetrain:
         s = self.front_share
         return 0.5 * (s * (omega[0] + omega[1]) + (1.0 - s) * (omega[2] + omega[3]))
 
-    def engine_speed(self, omega: Wheels) -> float:
-        """Engine speed from the wheel spins (FL FR RL RR, rad/s) in the engaged gear, at
-        least idle, rad/s."""
-        return max(self.idle, self.driven_speed(omega) * self.ratio)
+    def turbine_speed(self, omega: Wheels) -> float:
+        """The converter's turbine speed from the wheel spins (FL FR RL RR, rad/s) in the
+        engaged gear, rad/s."""
+        return self.driven_speed(omega) * self.ratio
 
     def engage(self, gear: int) -> None:
         """Put the gearbox in ``gear`` (1 = first)."""
         self.gear = min(max(gear, 1), len(self.ratios))
-        self.ratio = self.ratios[self.gear - 1]
-        self.wheel_gain = self.ratio * self.params.efficiency
+        self.ratio = ratio = self.ratios[self.gear - 1]
+        self.wheel_gain = ratio * self.params.efficiency
+        self.inertia = self.params.driveline_inertia_kgm2 * ratio * ratio
 
     def select_gear(self, omega: Wheels) -> None:
-        """The gear for the wheel speeds now: the highest one that keeps the engine above
-        ``downshift_rpm`` (first gear when none does)."""
+        """The gear for the wheel speeds now: the highest one that keeps the turbine above
+        ``downshift_rpm`` (first gear when none does); the engine turns with the turbine (at
+        least at idle)."""
         driven = self.driven_speed(omega)
         gear = 1
         for i, ratio in enumerate(self.ratios):
             if driven * ratio > self.downshift:
                 gear = i + 1
         self.engage(gear)
+        self.speed = max(self.idle, driven * self.ratio)
 
-    def _shift(self, speed: float, dt: float) -> None:
-        """One gear up or down after a step of ``dt`` s at engine ``speed`` (rad/s)."""
+    def _shift(self, engine: float, turbine: float, dt: float) -> None:
+        """One gear up or down after a step of ``dt`` s at ``engine`` and ``turbine`` speed
+        (rad/s)."""
         self._since_shift += dt
         if self._since_shift < SHIFT_INTERVAL_S:
             return
-        if speed > self.upshift and self.gear < len(self.ratios):
+        if engine > self.upshift and self.gear < len(self.ratios):
             self.engage(self.gear + 1)
             self._since_shift = 0.0
-        elif speed < self.downshift and self.gear > 1:
+        elif turbine < self.downshift and self.gear > 1:
             self.engage(self.gear - 1)
             self._since_shift = 0.0
 
@@ -143,32 +169,36 @@ class Drivetrain:
         return drag + 0.01 * pedal * (self.full_load_nm(speed) - drag)
 
     # -- one step ---------------------------------------------------------------------------
-    def step(self, pedal_pct: float, reduction_pct: float, omega: Wheels, dt: float) -> Wheels:
-        """Advance the engine by ``dt`` s; returns the drive torque per wheel, N·m.
+    def step(self, pedal_pct: float, reduction_pct: float, omega: Wheels, dt: float) -> Driveline:
+        """Advance the engine by ``dt`` s at the wheel spins ``omega`` (rad/s); returns what
+        the driveline puts on the driven wheels for the vehicle model to integrate.
 
         ``reduction_pct`` (0…100) is the share of a positive driver's torque the ESP asks to
         remove (0: none); drag is never reduced.
         """
-        speed = self.engine_speed(omega)
+        p = self.params
+        speed = self.speed
         driver = self.driver_torque_nm(pedal_pct, speed)
         target = driver
         if reduction_pct > 0.0 and driver > 0.0:
             target = driver * (1.0 - 0.01 * min(100.0, reduction_pct))
-        decay = math.exp(-dt / self.params.torque_lag_s)
+        decay = math.exp(-dt / p.torque_lag_s)
         torque = target + (self.torque_nm - target) * decay
         torque = min(torque, self.full_load_nm(speed))
+        turbine = self.turbine_speed(omega)
+        stall, coupling = p.converter_stall_torque_ratio, p.converter_coupling_speed_ratio
+        tc = converter(speed, turbine, self.capacity, stall, coupling)
+        # J_e ṅ = T_e − T_p(n): linearly implicit in n; the idle governor holds n ≥ idle
+        inertia = p.engine_inertia_kgm2
+        speed += dt * (torque - tc.pump_nm) / (inertia + dt * tc.pump_slope)
+        speed = max(speed, self.idle)
+        tc = converter(speed, turbine, self.capacity, stall, coupling)
         self.torque_nm, self.driver_nm, self.speed = torque, driver, speed
+        self.turbine_nm = tc.turbine_nm
         self.pedal_pct = pedal_pct
-        drive = self.wheel_torques(torque, speed)
-        self._shift(speed, dt)
+        gain = self.wheel_gain
+        drive = Driveline(
+            self.shares, tc.turbine_nm * gain, tc.turbine_damping * gain * self.ratio, self.inertia
+        )
+        self._shift(speed, turbine, dt)
         return drive
-
-    def wheel_torques(self, engine_nm: float, speed: float) -> Wheels:
-        """Drive torque per wheel (FL FR RL RR, N·m) for ``engine_nm`` at engine ``speed``:
-        the slipping launch clutch (engine at idle) passes no drag."""
-        if engine_nm < 0.0 and speed <= self.idle:
-            engine_nm = 0.0
-        total = engine_nm * self.wheel_gain
-        front = 0.5 * total * self.front_share
-        rear = 0.5 * total - front
-        return (front, front, rear, rear)

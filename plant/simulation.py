@@ -14,7 +14,7 @@ from espsim.plant.drivetrain import Drivetrain
 from espsim.plant.ems import TorqueRequestWatchdog
 from espsim.plant.hydraulics import Controlled, HydraulicUnit, Phases, RequestWatchdog
 from espsim.plant.models import DEFAULT_MODEL, Inputs, VehicleModel, VehicleState, make_model
-from espsim.plant.models.state import ZERO4, Wheels
+from espsim.plant.models.state import ZERO4, Driveline, Wheels
 from espsim.plant.vehicle import Vehicle
 
 DEFAULT_DT = 0.001
@@ -52,6 +52,8 @@ class PlantSimulation:
         self.watchdog = RequestWatchdog(vehicle.hydraulics.request_timeout_s)
         self.engine = Drivetrain(vehicle.drivetrain)
         self.engine.select_gear(self.state.omega)
+        if not self.engaged:
+            self.engine.speed = self.engine.idle  # in neutral the engine idles
         self.torque_request = TorqueRequestWatchdog(vehicle.drivetrain.request_timeout_s)
         self.inputs = Inputs()
         self.on_step: StepHook | None = None
@@ -115,11 +117,14 @@ class PlantSimulation:
         elif driver.throttle_pct is not None:
             pedal = driver.throttle_pct(t)
         drive = ZERO4
+        line: Driveline | None = None
         if pedal is not None:
             reduction = self.torque_request.reduction(t)
-            drive = self.engine.step(pedal, reduction, self.state.omega, dt)
+            line = self.engine.step(pedal, reduction, self.state.omega, dt)
+            g, torque = line.shares, line.torque_nm
+            drive = (g[0] * torque, g[1] * torque, g[2] * torque, g[3] * torque)
         self.inputs = inputs = Inputs(
-            delta, 0.0, self.pressures, driver.mu(t), drive, driver.grade, driver.bank
+            delta, 0.0, self.pressures, driver.mu(t), drive, driver.grade, driver.bank, line
         )
         self.state = self.model.step(self.state, inputs, dt)
         self.steps += 1

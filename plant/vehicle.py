@@ -132,6 +132,25 @@ class Drivetrain:
         non_negative, "N·m", "engine drag (pedal released), linear from 0 at idle to this"
     )
     torque_lag_s: float = param(positive, "s", "first-order lag of the engine torque")
+    engine_inertia_kgm2: float = param(
+        positive, "kg·m²", "engine: crank, flywheel or flexplate and the converter's pump"
+    )
+    driveline_inertia_kgm2: float = param(
+        non_negative,
+        "kg·m²",
+        "turbine, gearbox input and gears, at the gearbox input (× ratio² at the wheels)",
+    )
+    converter_k_factor: float = param(
+        positive, "rpm/√(N·m)", "torque converter at stall: engine rpm = K·√(pump torque)"
+    )
+    converter_stall_torque_ratio: float = param(
+        between(1.0, 5.0),
+        "-",
+        "turbine over pump torque at stall, falling to 1 at the coupling point",
+    )
+    converter_coupling_speed_ratio: float = param(
+        above_below(0.0, 1.0), "-", "turbine over engine speed where the torque ratio reaches 1"
+    )
     request_timeout_s: float = param(
         positive, "s", "no valid ESP torque request for this long: the driver's torque again"
     )

@@ -32,7 +32,7 @@ from math import atan, atan2, cos, exp, hypot, sin
 from typing import NamedTuple
 
 from espsim.dbc.units import GRAVITY
-from espsim.plant.models.state import Inputs, VehicleState, Wheels
+from espsim.plant.models.state import Driveline, Inputs, VehicleState, Wheels
 from espsim.plant.models.tires import bilinear_lateral, pacejka_lateral
 from espsim.plant.tires.wheel import WheelTire, reference_load_n
 from espsim.plant.vehicle import Vehicle
@@ -244,6 +244,11 @@ class FourWheel:
         slip_per_load, cornering = self.slip_per_load, self.cornering_per_load
         torque_per_bar, brake_bar, omega = self.torque_per_bar, u.brake_bar, s.omega
         drive = u.drive_nm
+        line = u.driveline
+        coupled = line is not None
+        shares = line.shares if line is not None else drive
+        free_spin = [0.0, 0.0, 0.0, 0.0]  # coupled: each driven wheel's spin without drive
+        per_nm = [0.0, 0.0, 0.0, 0.0]  # ... and its spin per N·m of drive (0: held)
         magic, wheel_tires = self.magic, self.wheel_tires
         sigma_k, sigma_a = self.sigma_kappa, self.sigma_alpha
         lagged = s.tire_slip
@@ -319,11 +324,48 @@ class FourWheel:
             else:
                 continue  # at rest, held by the brake: ω stays 0
             stiff = radius * radius * dfx / (inertia * vden)
+            if coupled and shares[i] > 0.0:  # solved with the driveline below
+                free_spin[i] = w0 + dt * (rate - drive[i] / inertia) / (1.0 + dt * stiff)
+                per_nm[i] = dt / (inertia * (1.0 + dt * stiff))
+                continue
             w = w0 + dt * rate / (1.0 + dt * stiff)
             if brake > 0.0 and w * w0 < 0.0:
                 w = 0.0  # the brake stops the wheel; it never reverses it
             omega_new[i] = w
+        if line is not None and dt > 0.0:  # (dt 0: the forces only)
+            self._driveline(line, omega, free_spin, per_nm, brake_bar, dt, omega_new)
         return fx_body, fy_body, mz, omega_new, tuple(relaxed) if magic else ()
+
+    def _driveline(
+        self,
+        line: Driveline,
+        omega: Wheels,
+        free_spin: list[float],
+        per_nm: list[float],
+        brake_bar: Wheels,
+        dt: float,
+        omega_new: list[float],
+    ) -> None:
+        """The driven wheels' new spins (into ``omega_new``) with the driveline's inertia J_d,
+        linearly implicit: ω_i' = free_i + per_nm_i·g_i·T for the torque T the driveline
+        passes on, and (J_d/dt + c)(ω_d' − ω_d) = T_in − T with ω_d' = Σ g_i·ω_i'."""
+        g = line.shares
+        weight = line.inertia_kgm2 / dt + line.damping_nm_s_per_rad
+        free = compliance = before = 0.0
+        for i in range(4):
+            if g[i] > 0.0:
+                free += g[i] * free_spin[i]
+                compliance += g[i] * g[i] * per_nm[i]
+                before += g[i] * omega[i]
+        passed = (line.torque_nm - weight * (free - before)) / (1.0 + weight * compliance)
+        torque_per_bar = self.torque_per_bar
+        for i in range(4):
+            if g[i] > 0.0:
+                w = free_spin[i] + per_nm[i] * g[i] * passed
+                w0 = omega[i]
+                if brake_bar[i] > 0.0 and torque_per_bar[i] > 0.0 and w * w0 < 0.0:
+                    w = 0.0  # the brake stops the wheel; it never reverses it
+                omega_new[i] = w
 
     # -- integration -----------------------------------------------------------------------
     def step(self, s: VehicleState, u: Inputs, dt: float) -> VehicleState:

@@ -50,6 +50,23 @@ class VehicleState(NamedTuple):
         return math.atan2(vy, vx)
 
 
+class Driveline(NamedTuple):
+    """The engaged driveline on the driven wheels for one step (:mod:`plant.drivetrain`).
+
+    The driveline turns at ω_d = Σ shares[i]·ω_i (the open differentials' carrier, in wheel
+    speed) with inertia ``inertia_kgm2``; ``torque_nm`` drives it and passes on through the
+    differentials as shares[i]·T to each wheel (T: the torque the driveline passes on)."""
+
+    shares: Wheels
+    """Each wheel's share of the driveline's torque (summing to 1; 0: not driven)."""
+    torque_nm: float
+    """Torque into the driveline at the wheels' speed (the converter's, × ratio × efficiency)."""
+    damping_nm_s_per_rad: float
+    """−∂torque/∂ω_d (≥ 0): how the torque falls as the driveline speeds up."""
+    inertia_kgm2: float
+    """The driveline's inertia at the wheels' speed (kg·m²)."""
+
+
 class Inputs(NamedTuple):
     """What acts on the vehicle during one step."""
 
@@ -68,3 +85,6 @@ class Inputs(NamedTuple):
     bank: float = 0.0
     """Road cross slope along world Y, rise over run (positive: the +Y side, left at ψ = 0,
     is higher)."""
+    driveline: Driveline | None = None
+    """The engaged driveline (its inertia couples the driven wheels; ``drive_nm`` is then its
+    static torque split, for the record); None: each wheel takes its ``drive_nm``."""

@@ -12,6 +12,7 @@ driven wheels, measured after the first 0.5 s.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -97,7 +98,9 @@ def test_low_mu_launch_keeps_the_slip_and_accelerates_faster() -> None:
     assert with_tcs.slip_max <= SLIP_LIMIT, with_tcs
     assert with_tcs.speed_mps > without.speed_mps, (with_tcs, without)
     assert with_tcs.reduction_max_pct > 50.0, with_tcs  # through the engine ...
-    assert max(with_tcs.pressure_max_bar) == 0.0, with_tcs  # ... both wheels alike: no brake
+    front = with_tcs.pressure_max_bar[:2]  # ... and, past the engine's limit (the converter's
+    assert front[0] == front[1], with_tcs  # creep), a brake on both driven wheels alike
+    assert max(with_tcs.pressure_max_bar[2:]) == 0.0, with_tcs
     assert without.slip_max > 1.0, without  # TCS off: the wheels spin
 
 
@@ -128,9 +131,13 @@ def test_both_driven_wheels_spinning_cut_the_torque_at_once() -> None:
     command = traction.step(CYCLE_S, (1.0, 1.0, 0.0, 0.0), 0.0, 0.0)  # standstill: v_min
     assert traction.slips[0] == pytest.approx(2.0)
     assert command.torque_reduction_pct == Traction().max_reduction_pct
-    assert command.controlled == (False, False, False, False)
-    command = traction.step(CYCLE_S, (0.0, 0.0, 0.0, 0.0), 0.0, 0.0)  # grip again
-    assert 0.0 < command.torque_reduction_pct < Traction().max_reduction_pct  # the cut is kept
+    # the engine's cut is at its limit and they still spin: the axle brake, on both alike
+    assert command.controlled == (True, True, False, False)
+    assert command.targets_bar[0] == command.targets_bar[1] > 0.0
+    grip = (0.0, 0.0, 0.0, 0.0)  # grip again: the cut is kept and given back slowly
+    cuts = [traction.step(CYCLE_S, grip, 0.0, 0.0).torque_reduction_pct for _ in range(20)]
+    assert 0.0 < cuts[-1] < Traction().max_reduction_pct, cuts
+    assert all(b <= a for a, b in itertools.pairwise(cuts)), cuts
 
 
 def test_the_tcs_section_is_optional() -> None:

@@ -32,22 +32,27 @@ def test_the_tcs_launches_faster_than_esp_off(scenario: str) -> None:
     assert off["verdict"] == "fail", off  # ESP off: the wheels spin
 
 
-SEEDS = (0, 1, 2)
+SEEDS = (0, 1, 2, 3, 4)
 """sensor-noise seeds: at a standstill launch the wheel-speed noise decides much of the slip"""
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 14 §5 not met on every seed: driven slip after 0.5 s, seeds 0/1/2, mu 0.2: "
-    "0.20/0.18/1.53 (final 7.8/1.6/5.9 km/h, ESP off 4.2), split mu: 0.14/0.13/0.21 "
-    "(17.1/22.7/16.6 km/h, ESP off 7.5); target 0.15 (the 0.1 s engine torque lag against a "
-    "1.2 kg m2 wheel without engine inertia, and 0.1 km/h wheel-speed noise over the 0.5 m/s "
-    "slip floor)",
-)
-@pytest.mark.parametrize("scenario", ["launch", "launch-split-mu"])
-def test_the_launch_slip_stays_within_the_target(scenario: str) -> None:
+def _slip_within_the_target(scenario: str) -> None:
     for seed in SEEDS:
         on = _run(scenario, True, seed)
         slip = on["driven_slip_max_after_0_5s"]
         assert isinstance(slip, float) and slip <= MAX_SLIP, (seed, on)
         assert on["verdict"] == "pass", (seed, on)
+
+
+def test_the_low_mu_launch_slip_stays_within_the_target() -> None:
+    _slip_within_the_target("launch")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 14 §5 not met on split mu: driven slip after 0.5 s, seeds 0-4: "
+    "0.15/0.26/0.38/0.47/0.21 (final 24.1/16.9/22.8/19.5/22.8 km/h, ESP off 8.6): the brake "
+    "PI on the ice wheel cycles (14-28 bar) and lets it run 0.2-0.4 m/s ahead",
+)
+def test_the_split_mu_launch_slip_stays_within_the_target() -> None:
+    _slip_within_the_target("launch-split-mu")

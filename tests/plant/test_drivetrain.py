@@ -1,5 +1,5 @@
-"""The drivetrain (issue 13 §4): engine limits and lag, driven axles, lift-off drag, and the
-strictly checked ``[drivetrain]`` section."""
+"""The drivetrain (issue 13 §4, issue 14 §5): engine limits and lag, engine inertia and the
+torque converter, driven axles, lift-off drag, and the strictly checked ``[drivetrain]`` section."""
 
 from __future__ import annotations
 
@@ -32,24 +32,76 @@ def test_the_torque_reaches_the_driven_wheels(
 ) -> None:
     engine = _engine(layout, share)
     spin = (20.0, 20.0, 20.0, 20.0)
-    drive = (0.0, 0.0, 0.0, 0.0)
+    engine.select_gear(spin)
+    line = engine.step(100.0, 0.0, spin, DT)
     for _ in range(1000):  # 1 s of full throttle: the lag has settled
-        drive = engine.step(100.0, 0.0, spin, DT)
+        line = engine.step(100.0, 0.0, spin, DT)
     p = engine.params
-    total = engine.torque_nm * p.gear_ratios[0] * p.final_drive_ratio * p.efficiency
+    ratio = engine.ratios[engine.gear - 1]
     assert engine.torque_nm > 100.0
-    assert sum(drive) == pytest.approx(total)
-    assert drive[0] == drive[1] == pytest.approx(0.5 * front * total)  # open differential
-    assert drive[2] == drive[3] == pytest.approx(0.5 * rear * total)
+    assert line.torque_nm == pytest.approx(engine.turbine_nm * ratio * p.efficiency)
+    assert line.shares[0] == line.shares[1] == pytest.approx(0.5 * front)  # open differential
+    assert line.shares[2] == line.shares[3] == pytest.approx(0.5 * rear)
+    assert line.inertia_kgm2 == pytest.approx(p.driveline_inertia_kgm2 * ratio**2)
+    assert line.damping_nm_s_per_rad >= 0.0
 
 
-def test_engine_speed_follows_the_driven_wheels_and_never_drops_below_idle() -> None:
+def test_the_turbine_turns_with_the_driven_wheels() -> None:
     fwd, rwd = _engine("FWD"), _engine("RWD")
     ratio = fwd.params.gear_ratios[0] * fwd.params.final_drive_ratio  # in first gear
-    assert fwd.engine_speed((30.0, 40.0, 0.0, 0.0)) == pytest.approx(35.0 * ratio)
-    assert rwd.engine_speed((30.0, 40.0, 0.0, 0.0)) == pytest.approx(fwd.idle)
+    assert fwd.turbine_speed((30.0, 40.0, 0.0, 0.0)) == pytest.approx(35.0 * ratio)
+    assert rwd.turbine_speed((30.0, 40.0, 0.0, 0.0)) == 0.0
     awd = _engine("AWD", 0.4)
-    assert awd.engine_speed((10.0, 10.0, 20.0, 20.0)) == pytest.approx((4.0 + 12.0) * ratio)
+    assert awd.turbine_speed((10.0, 10.0, 20.0, 20.0)) == pytest.approx((4.0 + 12.0) * ratio)
+
+
+def _stall_speed(engine: Drivetrain) -> float:
+    """The engine speed (rad/s) where full load meets the converter's stall load (bisection)."""
+    low, high = engine.idle, engine.limit
+    for _ in range(60):
+        mid = 0.5 * (low + high)
+        if engine.full_load_nm(mid) > engine.capacity * mid * mid:
+            low = mid
+        else:
+            high = mid
+    return 0.5 * (low + high)
+
+
+def test_against_held_wheels_the_engine_spins_up_at_its_inertia_to_the_stall_speed() -> None:
+    held = (0.0, 0.0, 0.0, 0.0)
+    gains = []
+    for scale in (1.0, 2.0):
+        params = load_vehicle("sedan").drivetrain
+        inertia = scale * params.engine_inertia_kgm2
+        engine = Drivetrain(dataclasses.replace(params, engine_inertia_kgm2=inertia))
+        engine.torque_nm = params.max_torque_nm  # the lag already settled: full torque now
+        for _ in range(20):  # 20 ms: ṅ = (T − C₀n²)/J_e, n barely above idle
+            engine.step(100.0, 0.0, held, DT)
+        gains.append(engine.speed - engine.idle)
+        torque = engine.full_load_nm(engine.idle)
+        expected = 0.020 * (torque - engine.capacity * engine.idle**2) / inertia
+        assert gains[-1] == pytest.approx(expected, rel=0.1)
+    assert gains[0] / gains[1] == pytest.approx(2.0, rel=0.05)  # twice the inertia: half the rate
+    engine = _engine("FWD")
+    for _ in range(3000):
+        line = engine.step(100.0, 0.0, held, DT)
+    stall = _stall_speed(engine)
+    assert engine.speed == pytest.approx(stall, rel=0.01)
+    p = engine.params
+    pump = engine.capacity * stall * stall
+    assert engine.turbine_nm == pytest.approx(p.converter_stall_torque_ratio * pump, rel=0.02)
+    assert line.torque_nm == pytest.approx(engine.turbine_nm * engine.ratio * p.efficiency)
+    assert 1500.0 < stall / RAD_S_PER_RPM < 3500.0  # a passenger car's stall speed
+
+
+def test_full_throttle_against_the_brakes_stalls_the_converter_and_the_car_stays() -> None:
+    vehicle = load_vehicle("sedan").with_mu(0.9)
+    driver = DriverInput("stall", 0.0, 3.0, brake_bar=lambda t: 150.0, throttle_pct=lambda t: 100.0)
+    sim = PlantSimulation(vehicle, driver)
+    sim.advance_to(3.0)
+    assert abs(sim.state.vx) < 0.01 and sim.state.omega[:2] == (0.0, 0.0)  # held
+    assert sim.engine.speed == pytest.approx(_stall_speed(sim.engine), rel=0.01)
+    assert sim.inputs.drive_nm[0] > 1000.0  # the converter's stall torque on the held wheels
 
 
 def test_full_load_torque_has_its_limits() -> None:
@@ -67,6 +119,7 @@ def test_full_load_torque_has_its_limits() -> None:
 def test_engine_torque_lags_the_pedal() -> None:
     engine = _engine("FWD")
     spin = (30.0, 30.0, 30.0, 30.0)
+    engine.select_gear(spin)
     engine.step(100.0, 0.0, spin, DT)
     target = engine.driver_nm
     steps = round(engine.params.torque_lag_s / DT)
@@ -78,6 +131,7 @@ def test_engine_torque_lags_the_pedal() -> None:
 def test_a_reduction_request_lowers_the_torque_but_never_the_drag() -> None:
     engine = _engine("FWD")
     spin = (30.0, 30.0, 30.0, 30.0)
+    engine.select_gear(spin)
     for _ in range(1000):
         engine.step(100.0, 40.0, spin, DT)
     assert engine.torque_nm == pytest.approx(0.6 * engine.driver_nm, rel=1e-3)
@@ -153,7 +207,8 @@ def test_the_engaged_gear_at_the_start_suits_the_speed() -> None:
         engine = Drivetrain(p)
         w = speed / vehicle.body.wheel_radius_m
         engine.select_gear((w, w, w, w))
-        rpm = engine.engine_speed((w, w, w, w)) / RAD_S_PER_RPM
+        rpm = engine.turbine_speed((w, w, w, w)) / RAD_S_PER_RPM
+        assert engine.speed == pytest.approx(max(engine.idle, rpm * RAD_S_PER_RPM))
         assert speed == 0.0 or rpm > p.downshift_rpm or engine.gear == 1
         if engine.gear < len(p.gear_ratios):  # the next gear up would lug the engine
             assert w * engine.ratios[engine.gear] / RAD_S_PER_RPM <= p.downshift_rpm
@@ -235,6 +290,27 @@ def _variant(tmp_path: Path, old: str, new: str, vehicle: str = "sedan") -> Path
             "sedan",
         ),
         ("torque_lag_s = 0.1", "", "drivetrain.torque_lag_s", "missing key", "sedan"),
+        (
+            "engine_inertia_kgm2 = 0.2",
+            "",
+            "drivetrain.engine_inertia_kgm2",
+            "missing key",
+            "sedan",
+        ),
+        (
+            "converter_coupling_speed_ratio = 0.85",
+            "converter_coupling_speed_ratio = 1.2",
+            "drivetrain.converter_coupling_speed_ratio",
+            "1.2 must be in (0, 1)",
+            "sedan",
+        ),
+        (
+            "converter_stall_torque_ratio = 2.0",
+            "converter_stall_torque_ratio = 0.5",
+            "drivetrain.converter_stall_torque_ratio",
+            "0.5",
+            "sedan",
+        ),
     ],
 )
 def test_a_bad_drivetrain_key_names_file_key_and_value(

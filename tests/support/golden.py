@@ -40,6 +40,8 @@ the friction estimate that drops while the car slides (issue 14 §2, mu jump). T
 ABS (issue 14 §4: the front difference follows the heading predicted at the stop, the reapply
 step to 70 % of the lock pressure, the ESC's pressure as a difference while the driver brakes;
 the scenario runs 14 s instead of 10 so the car that keeps its heading comes to rest).
+The engine inertia and torque converter (issue 14 §5, branch tcs3) moved no digest: no golden
+run presses the accelerator, so the drivetrain stays disengaged.
 A change that moves a frame by one bit,
 or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
