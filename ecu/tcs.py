@@ -17,7 +17,11 @@ and gave all the torque back. The brake compares the wheels of an axle over
   at ``target_slip`` (below a slippery tire's peak: past it the wheel spins up within a cycle)
   and grows with the car's acceleration, a measure of the grip (``target_slip_per_mps2`` × the
   reference speed's filtered derivative, at most ``max_target_slip``); the integrator never
-  goes below 0, so the reduction falls back to nothing once the wheels grip.
+  goes below 0, so the reduction falls back to nothing once the wheels grip. The PI sees the
+  mean slip low-passed over ``engine_slip_filter_s`` and gives torque back at
+  ``engine_release_share`` of its rate (at its full rate while a wheel is braked); a brake
+  target above ``engine_brake_limit_bar`` counts as slip error too (split μ: the differential
+  would pass the gripping wheel more than it holds).
   Fast cut: while the mean slip exceeds ``fast_cut_slip`` the integrator is raised to the
   proportional cut, so a large spin removes torque at once and the cut stays when the slip
   falls (the integrator then gives it back at its own rate). A wheel the brake controls counts
@@ -31,6 +35,11 @@ and gave all the torque back. The brake compares the wheels of an axle over
   integrator releases at ``brake_release_share`` of its build rate. The wheel
   is released when the controller's pressure is back at 0; no brake above
   ``brake_max_speed_mps``.
+
+- **Axle brake**: while the engine's cut is at ``max_reduction_pct`` and the mean slip is above
+  ``axle_brake_slip`` (a torque converter's creep torque can hold a spin on ice), both driven
+  wheels are braked alike by a PI (``axle_brake_gain_bar``, ``axle_brake_integral_bar_per_s``;
+  0: off) that releases at its full rate.
 
 Everything is released while the driver brakes (master cylinder above ``driver_brake_bar``).
 """

@@ -12,7 +12,9 @@ transfer (a 1 ms lag instead of an algebraic loop).
 Integration is semi-implicit Euler at a fixed step: body velocities first, then the pose from
 the new velocities. Each wheel's spin is integrated linearly implicitly (the tire's slip
 stiffness enters the denominator), so a wheel at low speed or under a locking brake stays
-stable at 1 ms. The brake is a friction torque: it opposes the wheel's spin, stops a wheel at
+stable at 1 ms. With an engaged driveline (``Inputs.driveline``) the driven wheels are solved
+together with its inertia through the open differentials (one linear equation for the torque
+it passes on). The brake is a friction torque: it opposes the wheel's spin, stops a wheel at
 zero instead of reversing it, and holds a wheel at rest while the other torques on it are
 smaller than the brake's. Slips divide by max(|v|, 0.5 m/s), so standstill is finite.
 
