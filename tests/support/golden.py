@@ -43,6 +43,8 @@ the scenario runs 14 s instead of 10 so the car that keeps its heading comes to 
 Then the ECU plug-ins (issue 15 §1): the run report names the ECU (``ecu_algorithm``), so every
 metrics digest moved; with that key left out all five runs had their old digests (log, states
 and metrics; checked once).
+The engine inertia and torque converter (issue 14 §5, branch tcs3) moved no digest: no golden
+run presses the accelerator, so the drivetrain stays disengaged.
 A change that moves a frame by one bit,
 or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
