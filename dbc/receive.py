@@ -188,10 +188,11 @@ class Receiver:
                 if check is CounterCheck.WRONG_SEQUENCE:
                     return self._reject(state, MessageStatus.WRONG_SEQUENCE)
                 lost = delta - 1
-        try:
-            values = cast("dict[str, float]", spec.cantools_message.decode(data, False))  # type: ignore[arg-type]
+        try:  # raw values from cantools, scaled here as cantools scales (a third of its cost)
+            raw = spec.cantools_message.decode_simple(data, False, False)  # type: ignore[arg-type]
         except (DecodeError, ValueError):  # cannot happen at the right length; never propagate
             return self._reject(state, MessageStatus.WRONG_DLC)
+        values = spec.scale_in_place(cast("dict[str, int]", raw))
         for signal, low, high, named in spec.decode_checks:
             value = values[signal]
             if (value < low or value > high) and value not in named:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import cast
 
 from cantools.database.can import Database, Message, Signal
 
@@ -41,6 +42,8 @@ class SignalSpec:
     """Named raw values (value table), name -> raw."""
     named_physical: frozenset[float]
     """Physical values of named raw values outside [minimum, maximum] (e.g. 'Invalid')."""
+    integer: bool = False
+    """cantools decodes the signal to an int (no factor, or an integer factor and offset)."""
 
     @property
     def raw_min(self) -> int:
@@ -97,6 +100,12 @@ class MessageSpec:
     )
     """The range checks a decoded frame can fail: those of signals whose bits can hold raw
     values outside the physical range (the others always decode in range)."""
+    encode_plan: tuple[tuple[str, float, float, float, float], ...] = field(init=False, repr=False)
+    """(signal, low, high, factor, offset) per payload signal: range check and raw value."""
+    float_scaling: tuple[tuple[str, float, float], ...] = field(init=False, repr=False)
+    """(signal, factor, offset) of the signals cantools decodes to a float."""
+    integer_scaling: tuple[tuple[str, int, int], ...] = field(init=False, repr=False)
+    """(signal, factor, offset) of the int signals with a factor or offset (not 1 and 0)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "payload_names", frozenset(s.name for s in self.signals))
@@ -105,6 +114,26 @@ class MessageSpec:
         by_name = {s.name: s for s in self.signals}
         can_fail = tuple(c for c in checks if not by_name[c[0]].bits_within_limits)
         object.__setattr__(self, "decode_checks", can_fail)
+        plan = tuple((s.name, *s.limits, s.scale, s.offset) for s in self.signals)
+        object.__setattr__(self, "encode_plan", plan)
+        floats = tuple((s.name, s.scale, s.offset) for s in self.signals if not s.integer)
+        object.__setattr__(self, "float_scaling", floats)
+        integers = tuple(
+            (s.name, int(s.scale), int(s.offset))
+            for s in self.signals
+            if s.integer and (s.scale, s.offset) != (1.0, 0.0)
+        )
+        object.__setattr__(self, "integer_scaling", integers)
+
+    def scale_in_place(self, raw: dict[str, int]) -> dict[str, float]:
+        """cantools' scaling of decoded raw values, in place: ``raw * factor + offset``, an
+        int where cantools gives one (no factor, integer factor and offset)."""
+        values = cast("dict[str, float]", raw)  # the same dict (typed int for mypyc's reads)
+        for name, scale, offset in self.float_scaling:
+            values[name] = raw[name] * scale + offset
+        for name, iscale, ioffset in self.integer_scaling:
+            raw[name] = raw[name] * iscale + ioffset
+        return values
 
     @property
     def default_timeout_s(self) -> float | None:
@@ -272,4 +301,5 @@ def _signal_spec(sig: Signal) -> SignalSpec:
         comment=sig.comment or "",
         choices=choices,
         named_physical=named_physical,
+        integer=isinstance(sig.conversion.raw_to_scaled(1, False), int),
     )

@@ -60,28 +60,33 @@ class Transmitter:
         spec = self.network.message(name)
         if values.keys() != spec.payload_names:
             raise _mismatch(spec, values)
-        for signal, low, high, _named in spec.range_checks:
+        # range checks and cantools' scaling in one pass: cantools then only packs the raw
+        # values (scaling=False), which cost a third of its encode here
+        raw: dict[str, int] = {}
+        for signal, low, high, scale, offset in spec.encode_plan:
             value = values[signal]
             try:
                 if low <= value <= high:  # type: ignore[operator]  # also rejects NaN
+                    raw[signal] = round((value - offset) / scale)  # type: ignore[operator]
                     continue
             except TypeError:  # a value-table name
                 sig = spec.signal(signal)
                 if isinstance(value, str) and value in sig.choices:
+                    raw[signal] = sig.choices[value]
                     continue
                 raise _bad_choice(spec, sig, str(value)) from None
             sig = spec.signal(signal)
             raise SignalRangeError(spec.name, sig.name, value, sig.minimum, sig.maximum, sig.unit)
-        data = dict(values)
+        message = spec.cantools_message
         if spec.e2e is not None:
             counter = self._counters[name]
             self._counters[name] = (counter + 1) % COUNTER_MODULO
-            data[spec.counter_signal] = counter  # type: ignore[index]
-            data[spec.crc_signal] = 0  # type: ignore[index]
-            payload = bytearray(spec.cantools_message.encode(data, strict=False))
+            raw[spec.counter_signal] = counter  # type: ignore[index]
+            raw[spec.crc_signal] = 0  # type: ignore[index]
+            payload = bytearray(message.encode(raw, scaling=False, strict=False))
             payload[0] = spec.e2e.crc(payload)
         else:
-            payload = bytearray(spec.cantools_message.encode(data, strict=False))
+            payload = bytearray(message.encode(raw, scaling=False, strict=False))
         return can.Message(
             arbitration_id=spec.frame_id,
             data=payload,
