@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
 import random
 from collections import deque
 
 from espsim.plant.vehicle import SensorError
+
+TWO_PI = 2.0 * math.pi
 
 
 class Sensor:
@@ -34,6 +37,8 @@ class Sensor:
         self.low = low
         self.high = high
         self._rng = random.Random(seed)  # a str seed is hashed with SHA-512: reproducible
+        self._gauss_next: float | None = None
+        """The second normal deviate of the last pair (``random.Random.gauss``'s cache)."""
         self._history: deque[tuple[float, float]] = deque()
 
     @property
@@ -62,7 +67,22 @@ class Sensor:
             return 0.0
         value += error.bias
         if error.noise_std > 0.0:
-            value += self._rng.gauss(0.0, error.noise_std)
+            value += self._gauss(error.noise_std)
         value = min(max(value, self.low), self.high)
         res = self.resolution
         return round(value / res) * res
+
+    def _gauss(self, sigma: float) -> float:
+        """``self._rng.gauss(0.0, sigma)`` to the bit, compiled: CPython's Box-Muller pair
+        (the second deviate kept for the next call), without the interpreted call (4 % of a
+        compiled lockstep run)."""
+        z = self._gauss_next
+        if z is None:
+            rand = self._rng.random
+            x2pi = rand() * TWO_PI
+            g2rad = math.sqrt(-2.0 * math.log(1.0 - rand()))
+            z = math.cos(x2pi) * g2rad
+            self._gauss_next = math.sin(x2pi) * g2rad
+        else:
+            self._gauss_next = None
+        return 0.0 + z * sigma  # mu + z * sigma with mu = 0: -0.0 becomes 0.0, as there

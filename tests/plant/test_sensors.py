@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import random
 import statistics
 
 import pytest
@@ -97,3 +98,14 @@ def test_below_its_minimum_reading_a_sensor_reads_zero_without_noise() -> None:
     assert min(moving) < 5.0 < max(moving)  # noise above the minimum
     assert load_vehicle("sedan").sensors.wheel_speed.min_reading == 0.1  # active sensors
     assert SensorError(0.0, 0.0, 0.0).min_reading == 0.0  # other sensors: none
+
+
+def test_the_noise_is_random_gauss_of_the_seeded_generator_to_the_bit() -> None:
+    error = SensorError(0.37, 0.0, 0.0)
+    sensor = Sensor(error, 1e-9, -1e9, 1e9, "gauss")
+    reference = random.Random("gauss")
+    for k in range(2001):  # odd: the cached second deviate of a pair is used too
+        truth = 0.001 * k
+        got = sensor.measure(0.0, truth)
+        expected = round((truth + reference.gauss(0.0, 0.37)) / 1e-9) * 1e-9
+        assert got == expected, k
