@@ -77,6 +77,7 @@ COMPILED = [
     "hil/bus/inproc.py",
     "hil/loop/clock.py",
     "hil/loop/lockstep.py",
+    "hil/report/recorder.py",
     "hil/report/trace.py",
 ]
 
