@@ -117,7 +117,7 @@ def build_plant(
     states = TruthTrace() if truth else None
     if states is not None:
         if truth_until_s is None:
-            sim.on_step = lambda t, s, u: states.record(t, s, u, sim.steering_wheel_deg())
+            sim.on_step = states.step_hook(sim.steering_wheel_deg)
         else:
             end = truth_until_s + 1e-9
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -133,6 +133,21 @@ class TruthTrace:
         self._n += 1
         if self._n % self.every:
             return
+        self._append(t, state, inputs, swa_deg)
+
+    def step_hook(self, swa_deg: Callable[[], float]) -> Callable[[float, Any, Any], None]:
+        """A plant step hook that records (t, state, inputs, ``swa_deg()``) as :meth:`record`
+        does, compiled; ``swa_deg`` is read only for the kept steps."""
+
+        def hook(t: float, state: Any, inputs: Any) -> None:
+            self._n += 1
+            if self._n % self.every:
+                return
+            self._append(t, state, inputs, swa_deg())
+
+        return hook
+
+    def _append(self, t: float, state: Any, inputs: Any, swa_deg: float) -> None:
         p = inputs.brake_bar
         self._rows.append(
             (
