@@ -14,7 +14,7 @@ from espsim.plant.drivetrain import Drivetrain
 from espsim.plant.ems import TorqueRequestWatchdog
 from espsim.plant.hydraulics import Controlled, HydraulicUnit, Phases, RequestWatchdog
 from espsim.plant.models import DEFAULT_MODEL, Inputs, VehicleModel, VehicleState, make_model
-from espsim.plant.models.state import ZERO4, Wheels
+from espsim.plant.models.state import ZERO4, Wheels, new_inputs
 from espsim.plant.vehicle import Vehicle
 
 DEFAULT_DT = 0.001
@@ -118,7 +118,7 @@ class PlantSimulation:
         if pedal is not None:
             reduction = self.torque_request.reduction(t)
             drive = self.engine.step(pedal, reduction, self.state.omega, dt)
-        self.inputs = inputs = Inputs(
+        self.inputs = inputs = new_inputs(
             delta, 0.0, self.pressures, driver.mu(t), drive, driver.grade, driver.bank
         )
         self.state = self.model.step(self.state, inputs, dt)

@@ -32,7 +32,7 @@ from math import atan, atan2, cos, exp, hypot, sin
 from typing import NamedTuple
 
 from espsim.dbc.units import GRAVITY
-from espsim.plant.models.state import Inputs, VehicleState, Wheels
+from espsim.plant.models.state import Inputs, VehicleState, Wheels, new_state
 from espsim.plant.models.tires import bilinear_lateral, pacejka_lateral
 from espsim.plant.tires.wheel import WheelTire, reference_load_n
 from espsim.plant.vehicle import Vehicle
@@ -349,4 +349,4 @@ class FourWheel:
         y_n = s.y + dt * (vx_n * sn + vy_n * c)
         o = omega_new
         wheels = (o[0], o[1], o[2], o[3])
-        return VehicleState(vx_n, vy_n, r_n, x_n, y_n, psi_n, wheels, ax, ay, tire_slip)
+        return new_state(vx_n, vy_n, r_n, x_n, y_n, psi_n, wheels, ax, ay, tire_slip)

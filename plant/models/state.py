@@ -68,3 +68,34 @@ class Inputs(NamedTuple):
     bank: float = 0.0
     """Road cross slope along world Y, rise over run (positive: the +Y side, left at ψ = 0,
     is higher)."""
+
+
+def new_state(
+    vx: float,
+    vy: float,
+    r: float,
+    x: float,
+    y: float,
+    psi: float,
+    omega: Wheels,
+    ax: float,
+    ay: float,
+    tire_slip: tuple[float, ...],
+) -> VehicleState:
+    """``VehicleState(...)`` with every field, for compiled per-step code: a NamedTuple's own
+    ``__new__`` is an interpreted lambda (about 0.3 µs a call from compiled code), this is the
+    ``tuple.__new__`` that lambda calls."""
+    return tuple.__new__(VehicleState, (vx, vy, r, x, y, psi, omega, ax, ay, tire_slip))
+
+
+def new_inputs(
+    steer_rad: float,
+    yaw_moment_nm: float,
+    brake_bar: Wheels,
+    mu: Wheels | None,
+    drive_nm: Wheels,
+    grade: float,
+    bank: float,
+) -> Inputs:
+    """``Inputs(...)`` with every field, as :func:`new_state` for the state."""
+    return tuple.__new__(Inputs, (steer_rad, yaw_moment_nm, brake_bar, mu, drive_nm, grade, bank))
