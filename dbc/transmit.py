@@ -65,6 +65,9 @@ class Transmitter:
         raw: dict[str, int] = {}
         for signal, low, high, scale, offset in spec.encode_plan:
             value = values[signal]
+            if isinstance(value, float) and low <= value <= high:  # compared and scaled unboxed
+                raw[signal] = round((value - offset) / scale)
+                continue
             try:
                 if low <= value <= high:  # type: ignore[operator]  # also rejects NaN
                     raw[signal] = round((value - offset) / scale)  # type: ignore[operator]
