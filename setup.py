@@ -78,6 +78,7 @@ COMPILED = [
     "hil/bus/inproc.py",
     "hil/loop/clock.py",
     "hil/loop/lockstep.py",
+    "hil/report/recorder.py",
     "hil/report/trace.py",
     # the FMU ECU's node: every poll and cycle (the FMU's own calls go through fmpy's ctypes)
     "hil/fmi/node.py",

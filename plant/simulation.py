@@ -14,7 +14,7 @@ from espsim.plant.drivetrain import Drivetrain
 from espsim.plant.ems import TorqueRequestWatchdog
 from espsim.plant.hydraulics import Controlled, HydraulicUnit, Phases, RequestWatchdog
 from espsim.plant.models import DEFAULT_MODEL, Inputs, VehicleModel, VehicleState, make_model
-from espsim.plant.models.state import ZERO4, Driveline, Wheels
+from espsim.plant.models.state import ZERO4, Driveline, Wheels, new_inputs
 from espsim.plant.vehicle import Vehicle
 
 DEFAULT_DT = 0.001
@@ -123,7 +123,7 @@ class PlantSimulation:
             line = self.engine.step(pedal, reduction, self.state.omega, dt)
             g, torque = line.shares, line.torque_nm
             drive = (g[0] * torque, g[1] * torque, g[2] * torque, g[3] * torque)
-        self.inputs = inputs = Inputs(
+        self.inputs = inputs = new_inputs(
             delta, 0.0, self.pressures, driver.mu(t), drive, driver.grade, driver.bank, line
         )
         self.state = self.model.step(self.state, inputs, dt)

@@ -88,3 +88,37 @@ class Inputs(NamedTuple):
     driveline: Driveline | None = None
     """The engaged driveline (its inertia couples the driven wheels; ``drive_nm`` is then its
     static torque split, for the record); None: each wheel takes its ``drive_nm``."""
+
+
+def new_state(
+    vx: float,
+    vy: float,
+    r: float,
+    x: float,
+    y: float,
+    psi: float,
+    omega: Wheels,
+    ax: float,
+    ay: float,
+    tire_slip: tuple[float, ...],
+) -> VehicleState:
+    """``VehicleState(...)`` with every field, for compiled per-step code: a NamedTuple's own
+    ``__new__`` is an interpreted lambda (about 0.3 µs a call from compiled code), this is the
+    ``tuple.__new__`` that lambda calls."""
+    return tuple.__new__(VehicleState, (vx, vy, r, x, y, psi, omega, ax, ay, tire_slip))
+
+
+def new_inputs(
+    steer_rad: float,
+    yaw_moment_nm: float,
+    brake_bar: Wheels,
+    mu: Wheels | None,
+    drive_nm: Wheels,
+    grade: float,
+    bank: float,
+    driveline: Driveline | None,
+) -> Inputs:
+    """``Inputs(...)`` with every field, as :func:`new_state` for the state."""
+    return tuple.__new__(
+        Inputs, (steer_rad, yaw_moment_nm, brake_bar, mu, drive_nm, grade, bank, driveline)
+    )
