@@ -9,6 +9,7 @@ import can
 from espsim.dbc.e2e import COUNTER_MODULO
 from espsim.dbc.errors import SignalError, SignalRangeError
 from espsim.dbc.spec import MessageSpec, Network, SignalSpec
+from espsim.dbc.units import round_half_even
 
 Value = float | int | str
 """A physical signal value, or the name of one of its value-table entries."""
@@ -66,7 +67,7 @@ class Transmitter:
         for signal, low, high, scale, offset in spec.encode_plan:
             value = values[signal]
             if isinstance(value, float) and low <= value <= high:  # compared and scaled unboxed
-                raw[signal] = round((value - offset) / scale)
+                raw[signal] = round_half_even((value - offset) / scale)
                 continue
             try:
                 if low <= value <= high:  # type: ignore[operator]  # also rejects NaN

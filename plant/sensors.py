@@ -6,6 +6,7 @@ import math
 import random
 from collections import deque
 
+from espsim.dbc.units import round_half_even
 from espsim.plant.vehicle import SensorError
 
 TWO_PI = 2.0 * math.pi
@@ -70,7 +71,7 @@ class Sensor:
             value += self._gauss(error.noise_std)
         value = min(max(value, self.low), self.high)
         res = self.resolution
-        return round(value / res) * res
+        return round_half_even(value / res) * res
 
     def _gauss(self, sigma: float) -> float:
         """``self._rng.gauss(0.0, sigma)`` to the bit, compiled: CPython's Box-Muller pair
