@@ -207,21 +207,25 @@ class EcuNode:
             v = hcu.values
             pressures = (v[_PRESSURES[0]], v[_PRESSURES[1]], v[_PRESSURES[2]], v[_PRESSURES[3]])
             master = v["HCU_MasterCylinderPressure"]
-        return EspInputs(
-            steering_wheel_rad=swa,
-            steering_wheel_rate_rad_s=swa_rate,
-            yaw_rate_rad_s=yaw,
-            lat_accel_mps2=ay,
-            long_accel_mps2=ax,
-            wheel_speeds_mps=wheels,  # type: ignore[arg-type]
-            pressures_bar=pressures,
-            sas=_health(sas, now),
-            imu=_health(imu, now),
-            wss=_health(wss, now),
-            hcu=_health(hcu, now),
-            master_cylinder_bar=master,
-            ems=_health(rx[_ENGINE], now),
+        # EspInputs(...) field by field, built as the tuple it is: the NamedTuple's own
+        # __new__ is interpreted (0.3 µs a call from compiled code; six per cycle with _health)
+        fields = (
+            swa,  # steering_wheel_rad
+            swa_rate,  # steering_wheel_rate_rad_s
+            yaw,  # yaw_rate_rad_s
+            ay,  # lat_accel_mps2
+            ax,  # long_accel_mps2
+            wheels,  # wheel_speeds_mps
+            pressures,  # pressures_bar
+            _health(sas, now),
+            _health(imu, now),
+            _health(wss, now),
+            _health(hcu, now),
+            master,  # master_cylinder_bar
+            _health(rx[_ENGINE], now),  # ems
         )
+        inputs: EspInputs = tuple.__new__(EspInputs, fields)
+        return inputs
 
     # -- frames out ------------------------------------------------------------------------
     def _send_outputs(self, now: float, out: EspOutputs) -> None:
@@ -332,7 +336,8 @@ class EcuNode:
 
 def _health(state: MessageState, now: float) -> InputHealth:
     age = None if state.timestamp is None else now - state.timestamp
-    return InputHealth(age, state.timeout_s or 0.03)
+    health: InputHealth = tuple.__new__(InputHealth, (age, state.timeout_s or 0.03))
+    return health
 
 
 def _saturate(spec: MessageSpec, values: dict[str, float]) -> dict[str, float]:

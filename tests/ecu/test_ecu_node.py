@@ -183,3 +183,16 @@ def test_the_torque_reduction_goes_to_the_engine_ecu_every_cycle() -> None:
     by_time = dict(zip(t_req.round(4), reduction, strict=True))
     assert all(by_time[t] == v for t, v in zip(t_status.round(4), status, strict=True))
     assert ((reduction > 0) == (active == 1)).all()
+
+
+def test_inputs_are_espinputs_with_every_field_in_place() -> None:
+    """The node builds EspInputs as a plain tuple (speed): the fields must land by name."""
+    ecu, _seen, _rx = _ecu_alone_for_a_second()
+    inputs = ecu.inputs(1.0)
+    assert type(inputs) is EspInputs and len(inputs) == len(EspInputs._fields)
+    assert inputs.yaw_rate_rad_s is None and inputs.master_cylinder_bar is None
+    for name in ("sas", "imu", "wss", "hcu", "ems"):
+        health = getattr(inputs, name)
+        assert type(health).__name__ == "InputHealth" and health.age_s is None
+        assert health.timeout_s > 0.0
+    assert inputs.ems is not None and inputs.ems.lost(1.0, 0.5)
