@@ -2,12 +2,14 @@
 exported as an FMU (``espsim export-fmu``).
 
 - :mod:`espsim.hil.fmi.fmu_map` reads and checks the map file against the FMU and the DBC;
-- :mod:`espsim.hil.fmi.fmu` loads and steps a co-simulation FMU with fmpy;
+- :mod:`espsim.hil.fmi.fmu` loads and steps a co-simulation FMU with fmpy (FMI 2.0;
+  :mod:`espsim.hil.fmi.fmu3` FMI 3.0);
 - :mod:`espsim.hil.fmi.node` is the FMU ECU's CAN node (frames through espsim's codec);
 - :mod:`espsim.hil.fmi.plant_slave` and :mod:`espsim.hil.fmi.export` make the plant FMU.
 
 This module imports nothing heavy (the command-line parsers and :class:`~espsim.hil.loop.rig.Setup`
-use :class:`EcuFmu`); fmpy and pythonfmu come with the extra ``espsim[fmi]``.
+use :class:`EcuFmu`); fmpy and pythonfmu come with the extra ``espsim[fmi]`` (and pythonfmu3,
+which espsim's tests use to build an FMI 3.0 FMU).
 """
 
 from __future__ import annotations

@@ -1,8 +1,11 @@
-"""A co-simulation FMU (FMI 2.0) loaded with fmpy: its variables by name, set inputs, step,
-get outputs.
+"""A co-simulation FMU (FMI 2.0 or 3.0) loaded with fmpy: its variables by name, set inputs,
+step, get outputs.
 
-Values are exchanged in batches per FMI type (one ``fmi2SetReal`` for all real inputs, ...), so
-a step costs a few fmpy calls whatever the number of variables.
+:class:`Fmu` is the common part (unpacking, stepping, freeing); :class:`Fmu2` talks FMI 2.0
+(fmpy's FMU2Slave), :class:`espsim.hil.fmi.fmu3.Fmu3` FMI 3.0 (FMU3Slave); :func:`open_fmu`
+picks the one the model description asks for. Values are exchanged in batches per FMI type
+(one ``fmi2SetReal`` or ``fmi3SetFloat64`` for all such inputs, ...), so a step costs a few
+fmpy calls whatever the number of variables.
 """
 
 from __future__ import annotations
@@ -24,10 +27,26 @@ from espsim.hil.fmi import FmiError, require
 
 log = logging.getLogger(__name__)
 
-NUMERIC_TYPES = ("Real", "Integer", "Boolean", "Enumeration")
-"""FMI 2.0 types a map entry may use (String variables can only be parameters)."""
-
-
+REAL_TYPES = ("Real", "Float32", "Float64")
+"""Floating-point types: FMI 2.0's Real, FMI 3.0's Float32 and Float64."""
+INTEGER_RANGES: Mapping[str, tuple[int, int]] = {
+    "Integer": (-(2**31), 2**31 - 1),  # FMI 2.0
+    "Enumeration": (-(2**31), 2**31 - 1),  # FMI 2.0: int; FMI 3.0: Int64 (checked as int32)
+    "Int8": (-(2**7), 2**7 - 1),
+    "UInt8": (0, 2**8 - 1),
+    "Int16": (-(2**15), 2**15 - 1),
+    "UInt16": (0, 2**16 - 1),
+    "Int32": (-(2**31), 2**31 - 1),
+    "UInt32": (0, 2**32 - 1),
+    "Int64": (-(2**63), 2**63 - 1),
+    "UInt64": (0, 2**64 - 1),
+}
+"""Integer types (FMI 2.0 and 3.0) and the values they hold."""
+NUMERIC_TYPES = (*REAL_TYPES, *INTEGER_RANGES, "Boolean")
+"""Types a map entry may use (String, Binary and Clock variables cannot be mapped; Strings
+can be parameters)."""
+VERSIONS = ("2.0", "3.0")
+"""FMI versions espsim runs."""
 _PINNED: list[object] = []
 
 
@@ -58,10 +77,14 @@ class Variable:
     name: str
     reference: int
     type: str
-    """FMI 2.0 type: Real, Integer, Boolean, Enumeration or String."""
+    """FMI type as fmpy reports it: Real, Integer, Boolean, Enumeration or String (FMI 2.0);
+    Float64, Float32, Int8 … UInt64, Boolean, Enumeration, String, Binary or Clock (3.0)."""
     causality: str
-    """input, output, parameter, calculatedParameter, local or independent."""
+    """input, output, parameter, calculatedParameter, local or independent (3.0 also
+    structuralParameter)."""
     variability: str
+    array: bool = False
+    """An FMI 3.0 array variable (with dimensions): not mappable."""
 
 
 @dataclass(frozen=True)
@@ -75,10 +98,15 @@ class Description:
     raw: Any
     """fmpy's ModelDescription."""
 
+    @property
+    def fmi3(self) -> bool:
+        """An FMI 3.0 FMU."""
+        return self.fmi_version.startswith("3.")
+
 
 def read_description(path: Path) -> Description:
     """The model description of the co-simulation FMU at ``path``; an :class:`FmiError` naming
-    the file when it is missing, invalid, not FMI 2.0 or not for co-simulation."""
+    the file when it is missing, invalid, not FMI 2.0 or 3.0 or not for co-simulation."""
     fmpy = require("fmpy", "--ecu-fmu")
     path = Path(path)
     if not path.is_file():
@@ -87,43 +115,60 @@ def read_description(path: Path) -> Description:
         md = fmpy.read_model_description(str(path))
     except Exception as exc:
         raise FmiError(f"{path}: not a valid FMU: {type(exc).__name__}: {exc}") from exc
-    if md.fmiVersion != "2.0":
+    version = str(md.fmiVersion)
+    if version not in VERSIONS:
         raise FmiError(
-            f"{path}: FMI {md.fmiVersion} FMU; espsim's FMU ECU runs FMI 2.0 co-simulation FMUs"
+            f"{path}: FMI {version} FMU; espsim's FMU ECU runs FMI "
+            f"{' and '.join(VERSIONS)} co-simulation FMUs"
         )
     if md.coSimulation is None:
-        raise FmiError(f"{path}: a model-exchange FMU; the ECU must be a co-simulation FMU")
+        kind = "a model-exchange" if md.modelExchange is not None else "a scheduled-execution"
+        raise FmiError(
+            f"{path}: {kind} FMU (FMI {version}) without co-simulation; the ECU must be a "
+            "co-simulation FMU (espsim does not integrate model-exchange FMUs)"
+        )
     variables = {
         v.name: Variable(
-            v.name, int(v.valueReference), str(v.type), str(v.causality), str(v.variability)
+            v.name,
+            int(v.valueReference),
+            str(v.type),
+            str(v.causality),
+            str(v.variability),
+            bool(getattr(v, "dimensions", None)),
         )
         for v in md.modelVariables
     }
-    return Description(path, md.fmiVersion, md.modelName, variables, md)
+    return Description(path, version, md.modelName, variables, md)
+
+
+def open_fmu(description: Description, instance: str = "espsim") -> Fmu:
+    """An instance of the FMU: :class:`Fmu2` or :class:`~espsim.hil.fmi.fmu3.Fmu3` as its FMI
+    version asks."""
+    if description.fmi3:
+        from espsim.hil.fmi.fmu3 import Fmu3
+
+        return Fmu3(description, instance)
+    return Fmu2(description, instance)
 
 
 class Fmu:
     """One instance of a co-simulation FMU, unpacked to a temporary folder until :meth:`close`
-    (or until the object is garbage-collected)."""
+    (or until the object is garbage-collected). The FMI calls are the subclasses'."""
+
+    FMPY_MODULE = ""
+    """fmpy's module for the FMI version (fmpy.fmi2, fmpy.fmi3)."""
 
     def __init__(self, description: Description, instance: str = "espsim") -> None:
         fmpy = require("fmpy", "--ecu-fmu")
-        fmi2 = require("fmpy.fmi2", "--ecu-fmu")
+        api = require(self.FMPY_MODULE, "--ecu-fmu")
         self.description = description
-        md = description.raw
+        self.last_error: str | None = None
+        """The FMU's last message with status Error or Fatal."""
         folder = tempfile.mkdtemp(prefix="espsim-fmu-")
         self._cleanup = weakref.finalize(self, shutil.rmtree, folder, True)
         try:
             fmpy.extract(str(description.path), unzipdir=folder)
-            self._fmu = fmi2.FMU2Slave(
-                guid=md.guid,
-                unzipDirectory=folder,
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=instance,
-            )
-            self._callbacks = self._logger_callbacks(fmi2)
-            prepare_pythonfmu(folder)
-            self._fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+            self._fmu = self._instantiate(api, folder, instance)
         except Exception as exc:
             self._cleanup()
             raise FmiError(
@@ -135,18 +180,80 @@ class Fmu:
         self.time = 0.0
         """The FMU's time: the start time plus the steps made, s."""
 
+    def _instantiate(self, api: Any, folder: str, instance: str) -> Any:
+        """fmpy's instance of the FMU unpacked in ``folder``, instantiated."""
+        raise NotImplementedError
+
+    def _log(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        """The FMU's log message: kept when its status is Error or Fatal (for the fault text),
+        passed to Python logging."""
+        text = (message or b"").decode("utf-8", "replace")
+        if status >= 3:  # fmi2Error/fmi3Error, fmi2Fatal/fmi3Fatal
+            self.last_error = text
+        level = logging.WARNING if status >= 1 else logging.DEBUG
+        where = (category or b"").decode("utf-8", "replace")
+        log.log(level, "FMU %s [%s]: %s", self.description.model_name, where, text)
+
+    def initialize(self, start_s: float, parameters: Mapping[Variable, object]) -> None:
+        """Set the parameters and initialise the FMU at ``start_s`` (s)."""
+        raise NotImplementedError
+
+    def set(self, by_type: Mapping[str, tuple[Sequence[int], Sequence[float]]]) -> None:
+        """Set inputs: per FMI type, the value references and their values."""
+        raise NotImplementedError
+
+    def get(self, by_type: Mapping[str, Sequence[int]]) -> dict[str, list[float]]:
+        """Outputs per FMI type in the order of the given value references (Booleans as 0/1)."""
+        raise NotImplementedError
+
+    def _do_step(self, dt: float) -> None:
+        """One FMI communication step of ``dt`` s from :attr:`time`."""
+        raise NotImplementedError
+
+    def step(self, dt: float) -> None:
+        """One communication step of ``dt`` s from :attr:`time`; raises when the FMU reports
+        an error (fmpy's FMICallException). Time is counted in steps of the fixed ``dt``."""
+        try:
+            self._do_step(dt)
+        except Exception as exc:
+            said = f" (the FMU: {self.last_error})" if self.last_error else ""
+            raise FmiError(f"step at t={self.time:.3f} s failed: {exc}{said}") from exc
+        self.steps += 1
+        self.time = self._start + self.steps * dt
+
+    def close(self) -> None:
+        """Terminate and free the instance, remove the unpacked files (idempotent)."""
+        if self._instantiated:
+            self._instantiated = False
+            with contextlib.suppress(Exception):  # an FMU in error may refuse; freed anyway
+                self._fmu.terminate()
+            self._fmu.freeInstance()
+        self._cleanup()
+
+
+class Fmu2(Fmu):
+    """An FMI 2.0 co-simulation FMU (fmpy's FMU2Slave)."""
+
+    FMPY_MODULE = "fmpy.fmi2"
+
+    def _instantiate(self, api: Any, folder: str, instance: str) -> Any:
+        md = self.description.raw
+        fmu = api.FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=folder,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=instance,
+        )
+        self._callbacks = self._logger_callbacks(api)
+        prepare_pythonfmu(folder)
+        fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        return fmu
+
     def _logger_callbacks(self, fmi2: Any) -> Any:
-        """fmpy's callbacks with a logger that keeps the FMU's last error (for the fault text)
-        and passes its messages to Python logging."""
-        self.last_error: str | None = None
-        """The FMU's last message with status Error or Fatal."""
+        """fmpy's callbacks with :meth:`_log` as the logger."""
 
         def logger(_c: object, _name: bytes, status: int, category: bytes, message: bytes) -> None:
-            text = message.decode("utf-8", "replace")
-            if status >= 3:  # fmi2Error, fmi2Fatal
-                self.last_error = text
-            level = logging.WARNING if status >= 1 else logging.DEBUG
-            log.log(level, "FMU %s [%s]: %s", self.description.model_name, category, text)
+            self._log(status, category, message)
 
         callbacks = fmi2.fmi2CallbackFunctions()
         callbacks.logger = fmi2.fmi2CallbackLoggerTYPE(logger)
@@ -159,7 +266,6 @@ class Fmu:
         return callbacks
 
     def initialize(self, start_s: float, parameters: Mapping[Variable, object]) -> None:
-        """Set the parameters and initialise the FMU at ``start_s`` (s)."""
         fmu = self._fmu
         fmu.setupExperiment(startTime=start_s)
         for var, value in parameters.items():
@@ -176,7 +282,6 @@ class Fmu:
         self._start = self.time = start_s
 
     def set(self, by_type: Mapping[str, tuple[Sequence[int], Sequence[float]]]) -> None:
-        """Set inputs: per FMI type, the value references and their values."""
         fmu = self._fmu
         for kind, (refs, values) in by_type.items():
             if not refs:
@@ -189,7 +294,6 @@ class Fmu:
                 fmu.setInteger(refs, [round(v) for v in values])
 
     def get(self, by_type: Mapping[str, Sequence[int]]) -> dict[str, list[float]]:
-        """Outputs per FMI type in the order of the given value references (Booleans as 0/1)."""
         fmu = self._fmu
         out: dict[str, list[float]] = {}
         for kind, refs in by_type.items():
@@ -203,22 +307,5 @@ class Fmu:
                 out[kind] = [float(v) for v in fmu.getInteger(refs)]
         return out
 
-    def step(self, dt: float) -> None:
-        """One communication step of ``dt`` s from :attr:`time`; raises when the FMU reports
-        an error (fmpy's FMICallException). Time is counted in steps of the fixed ``dt``."""
-        try:
-            self._fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=dt)
-        except Exception as exc:
-            said = f" (the FMU: {self.last_error})" if self.last_error else ""
-            raise FmiError(f"step at t={self.time:.3f} s failed: {exc}{said}") from exc
-        self.steps += 1
-        self.time = self._start + self.steps * dt
-
-    def close(self) -> None:
-        """Terminate and free the instance, remove the unpacked files (idempotent)."""
-        if self._instantiated:
-            self._instantiated = False
-            with contextlib.suppress(Exception):  # an FMU in error may refuse; freed anyway
-                self._fmu.terminate()
-            self._fmu.freeInstance()
-        self._cleanup()
+    def _do_step(self, dt: float) -> None:
+        self._fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=dt)

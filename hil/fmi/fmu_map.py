@@ -26,7 +26,8 @@ node's own cycle-time figures; E2E counters and CRCs are always espsim's.
 
 Every entry is checked against the FMU's model description and the DBC: an unknown variable
 or signal, a wrong causality (an input mapped from an FMU output, ...) or a wrong type (a
-fractional signal into an Integer, a String variable) is a
+fractional signal into an Integer or Int32, a signal whose range an integer type cannot hold, a
+String variable, an FMI 3.0 array) is a
 :class:`~espsim.dbc.errors.ParameterError` naming the file, the entry and both sides.
 """
 
@@ -42,7 +43,13 @@ from espsim.dbc.errors import ParameterError
 from espsim.dbc.paramfile import read_toml
 from espsim.dbc.spec import MessageSpec, Network, SignalSpec
 from espsim.dbc.units import KPH_PER_MPS
-from espsim.hil.fmi.fmu import NUMERIC_TYPES, Description, Variable
+from espsim.hil.fmi.fmu import (
+    INTEGER_RANGES,
+    NUMERIC_TYPES,
+    REAL_TYPES,
+    Description,
+    Variable,
+)
 
 ECU_NODE = "ESP"
 """The DBC node the FMU stands for: inputs come from what it receives, outputs go into what
@@ -193,6 +200,8 @@ class _Checker:
                 value,
                 f"FMU variable {name!r} has causality {var.causality}, not {causality}",
             )
+        if var.array:
+            self.fail(key, value, f"FMU variable {name!r} is an array; map scalar variables only")
         if causality != "parameter" and var.type not in NUMERIC_TYPES:
             self.fail(key, value, f"FMU variable {name!r} is a {var.type}; map numbers only")
         return var
@@ -275,7 +284,7 @@ class _Checker:
             isinstance(default, bool) or not isinstance(default, int | float)
         ):
             self.fail(key, value, f"default {default!r} is not a number")
-        if var.type != "Real":
+        if var.type not in REAL_TYPES:
             integral = scaling.plain and float(sig.scale).is_integer()
             integral = integral and float(sig.offset).is_integer()
             if not integral:
@@ -292,6 +301,14 @@ class _Checker:
                     f"FMU input {name!r} is Boolean but {spec.name}.{sig.name} ranges "
                     f"{sig.minimum:g}…{sig.maximum:g}",
                 )
+            low, high = INTEGER_RANGES.get(var.type, (sig.minimum, sig.maximum))
+            if not low <= sig.minimum <= sig.maximum <= high:
+                self.fail(
+                    key,
+                    value,
+                    f"FMU input {name!r} is {var.type} ({low}…{high}) but {spec.name}.{sig.name} "
+                    f"ranges {sig.minimum:g}…{sig.maximum:g}",
+                )
         return InputEntry(
             var, spec.name, sig.name, scaling, None if default is None else float(default)
         )
@@ -306,13 +323,16 @@ class _Checker:
     def parameter(self, name: str, value: object) -> Variable:
         key = f"[parameters] {name}"
         var = self.variable(key, value, name, "parameter")
-        ok = {
-            "Real": isinstance(value, int | float) and not isinstance(value, bool),
-            "Integer": isinstance(value, int) and not isinstance(value, bool),
-            "Enumeration": isinstance(value, int) and not isinstance(value, bool),
-            "Boolean": isinstance(value, bool),
-            "String": isinstance(value, str),
-        }.get(var.type, False)
+        number = not isinstance(value, bool)
+        if var.type in REAL_TYPES:
+            ok = number and isinstance(value, int | float)
+        elif var.type in INTEGER_RANGES:
+            low, high = INTEGER_RANGES[var.type]
+            ok = number and isinstance(value, int) and low <= value <= high
+        else:
+            ok = (var.type == "Boolean" and isinstance(value, bool)) or (
+                var.type == "String" and isinstance(value, str)
+            )
         if not ok:
             self.fail(key, value, f"FMU parameter {name!r} is a {var.type}: the value is not one")
         return var

@@ -1,5 +1,5 @@
-"""An FMU as the ESP ECU on the bus: frames in and out through espsim's codec, the FMU stepped
-every 10 ms cycle.
+"""An FMU (FMI 2.0 or 3.0 co-simulation) as the ESP ECU on the bus: frames in and out through
+espsim's codec, the FMU stepped every 10 ms cycle.
 
 Each cycle (the schedule of :class:`espsim.ecu.node.EcuNode`: on the grid, or on the
 ``sync_on`` message): apply timeouts, set the FMU's inputs from the decoded signals (E2E and
@@ -7,8 +7,9 @@ timeout checks by the codec's receiver), make one 10 ms communication step, read
 and send ``ESP_BrakeRequest`` and ``ESP_EngineRequest`` (every cycle), ``ESP_Status`` (every
 2nd) and ``ESP_Monitor`` (every 10th), with espsim's counters and CRCs, values saturated at the
 DBC range. The FMU's time is the number of cycles times 10 ms from the first cycle (the SIL
-clock in lockstep). An FMU that fails (an error status, a non-finite output) puts the node in
-Fault for the rest of the run: zero requests, state Fault, warning lamp on.
+clock in lockstep). An FMU that fails (an error status, a non-finite output, an FMI 3.0 step
+that asks to terminate) puts the node in Fault for the rest of the run: zero requests, state
+Fault, warning lamp on.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import can
 from espsim.dbc import Codec
 from espsim.ecu.esp import EspState
 from espsim.hil.fmi import EcuFmu
-from espsim.hil.fmi.fmu import Fmu, read_description
+from espsim.hil.fmi.fmu import Fmu, open_fmu, read_description
 from espsim.hil.fmi.fmu_map import FmuMap, load_map
 
 log = logging.getLogger(__name__)
@@ -300,4 +301,4 @@ def build_fmu_ecu(
     """The FMU ECU node on ``bus``: the FMU and map of ``spec``, checked, instantiated."""
     description = read_description(spec.fmu)
     fmu_map = load_map(spec.map, description, codec.network)
-    return FmuEcuNode(bus, codec, fmu_map, Fmu(description), enabled=esp, sync_on=sync_on)
+    return FmuEcuNode(bus, codec, fmu_map, open_fmu(description), enabled=esp, sync_on=sync_on)

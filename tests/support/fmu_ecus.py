@@ -1,5 +1,7 @@
 """The yaw law of ``fmu/yaw_law.py`` as an espsim ECU plug-in (``fmu_ecus:YawLawEcu``), to
-compare with the same law built into an FMU, and the helper that builds that FMU."""
+compare with the same law built into an FMU, and the helpers that build that FMU: FMI 2.0
+(pythonfmu, ``examples/fmu/yaw_law_fmu.py``) and FMI 3.0 (pythonfmu3, ``fmu3/yaw_law_fmu3.py``
+here); the same map file fits both."""
 
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ sys.path.insert(0, str(FMU_SOURCES))  # yaw_law, as the FMU's resources folder h
 from yaw_law import law  # noqa: E402
 
 YAW_LAW_MAP = FMU_SOURCES / "yaw_law.toml"
+FMU3_SOURCES = Path(__file__).parent / "fmu3"
 
 
 class YawLawEcu:
@@ -54,6 +57,19 @@ def build_yaw_law_fmu(dest: Path) -> Path:
     return Path(
         FmuBuilder.build_FMU(
             FMU_SOURCES / "yaw_law_fmu.py",
+            dest=dest,
+            project_files=[FMU_SOURCES / "yaw_law.py"],
+        )
+    )
+
+
+def build_yaw_law_fmu3(dest: Path) -> Path:
+    """The FMI 3.0 FMU of ``fmu3/yaw_law_fmu3.py`` (with ``yaw_law.py``) built into ``dest``."""
+    from pythonfmu3.builder import FmuBuilder
+
+    return Path(
+        FmuBuilder.build_FMU(
+            FMU3_SOURCES / "yaw_law_fmu3.py",
             dest=dest,
             project_files=[FMU_SOURCES / "yaw_law.py"],
         )
