@@ -122,10 +122,14 @@ def read_description(path: Path) -> Description:
             f"{' and '.join(VERSIONS)} co-simulation FMUs"
         )
     if md.coSimulation is None:
-        kind = "a model-exchange" if md.modelExchange is not None else "a scheduled-execution"
+        kind, why = (
+            ("a model-exchange", " (espsim does not integrate model-exchange FMUs)")
+            if md.modelExchange is not None
+            else ("a scheduled-execution", "")
+        )
         raise FmiError(
             f"{path}: {kind} FMU (FMI {version}) without co-simulation; the ECU must be a "
-            "co-simulation FMU (espsim does not integrate model-exchange FMUs)"
+            f"co-simulation FMU{why}"
         )
     variables = {
         v.name: Variable(

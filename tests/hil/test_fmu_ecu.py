@@ -295,15 +295,25 @@ def _fmu_file(tmp_path: Path, xml: str) -> Path:
     return path
 
 
-@pytest.mark.parametrize("version", ["2.0", "3.0"])
-def test_a_model_exchange_fmu_is_rejected_with_a_message(version: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("version", "interface", "kind"),
+    [
+        ("2.0", "ModelExchange", "model-exchange"),
+        ("3.0", "ModelExchange", "model-exchange"),
+        ("3.0", "ScheduledExecution", "scheduled-execution"),
+    ],
+)
+def test_an_fmu_without_co_simulation_is_rejected_with_a_message(
+    version: str, interface: str, kind: str, tmp_path: Path
+) -> None:
     pytest.importorskip("fmpy")
-    path = _fmu_file(tmp_path, MODEL_EXCHANGE[version])
+    xml = MODEL_EXCHANGE[version].replace("<ModelExchange ", f"<{interface} ")
+    path = _fmu_file(tmp_path, xml)
     with pytest.raises(FmiError) as info:
         read_description(path)
     message = str(info.value)
-    assert message.startswith(f"{path}: a model-exchange FMU (FMI {version})"), message
-    assert "must be a co-simulation FMU" in message
+    assert message.startswith(f"{path}: a {kind} FMU (FMI {version}) without co-simulation")
+    assert "the ECU must be a co-simulation FMU" in message
 
 
 def test_an_fmi_version_other_than_2_and_3_is_rejected(tmp_path: Path) -> None:
