@@ -19,6 +19,9 @@ import can
 from espsim.hil.loop.clock import SteppedClock
 
 _channels = itertools.count()
+YOUNG_COLLECTION_THRESHOLD = 10_000
+"""Allocations between two young-generation collections while a lockstep loop runs (the
+interpreter's default is 700); the old threshold is restored afterwards."""
 
 
 class Node(Protocol):
@@ -83,14 +86,21 @@ class LockstepRunner:
             gc.freeze()  # the collector then skips everything made before the run: no long pauses
             self._frozen = True
         now = clock.now()
-        for node in self.nodes:
-            node.poll(now)
-        for _ in range(ticks):
-            now = clock.advance()
+        threshold = gc.get_threshold()
+        # the loop makes and drops small tuples by the million: collect the young generation
+        # every YOUNG_COLLECTION_THRESHOLD allocations instead of 700 (0.9 % of its time)
+        gc.set_threshold(max(threshold[0], YOUNG_COLLECTION_THRESHOLD), *threshold[1:])
+        try:
             for node in self.nodes:
                 node.poll(now)
-            if on_tick is not None:
-                on_tick(now)
-            if until is not None and until(now):
-                break
+            for _ in range(ticks):
+                now = clock.advance()
+                for node in self.nodes:
+                    node.poll(now)
+                if on_tick is not None:
+                    on_tick(now)
+                if until is not None and until(now):
+                    break
+        finally:
+            gc.set_threshold(*threshold)
         return now

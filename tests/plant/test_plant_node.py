@@ -273,3 +273,20 @@ def test_the_ecu_takes_the_master_cylinder_pressure_and_controls_only_what_it_br
         out = ecu.last_output
         assert out is not None and out.controlled == (False,) * 4
         assert out.targets_bar == (0.0,) * 4
+
+
+def test_the_lockstep_loop_restores_the_collector_threshold() -> None:
+    import gc
+
+    from espsim.hil.loop.lockstep import YOUNG_COLLECTION_THRESHOLD
+
+    seen: list[int] = []
+
+    class Probe:
+        def poll(self, now: float) -> None:
+            seen.append(gc.get_threshold()[0])
+
+    before = gc.get_threshold()
+    LockstepRunner([Probe()]).run(0.005)
+    assert gc.get_threshold() == before
+    assert seen and all(t == max(before[0], YOUNG_COLLECTION_THRESHOLD) for t in seen)
