@@ -147,7 +147,10 @@ class EcuNode:
         out: EspOutputs | None = None
         if self.fault is None:
             try:
-                result = self.esp.step(now, self.inputs(now))
+                # typed as returning object: compiled code would otherwise reject a wrong
+                # type with its own message before the check below names the algorithm
+                step: Callable[[float, EspInputs], object] = self.esp.step
+                result = step(now, self.inputs(now))
                 if not isinstance(result, EspOutputs):
                     raise TypeError(
                         f"the ECU algorithm's step returned {type(result).__name__}, not EspOutputs"

@@ -30,8 +30,10 @@ LINE = 64
 """bytes: every raw-mode frame line is padded with spaces to a multiple of this. python-can's
 client reads 1024 bytes at a time and logs a warning for every frame a read cuts in two; with
 lines that tile 1024 exactly, a read never cuts one."""
-MAX_BUSNAME = 16
-"""characters of a bus name in ``< open NAME >`` (the daemon's MAX_BUSNAME)."""
+MAX_BUSNAME = 64
+"""characters of a bus name in ``< open NAME >``. The daemon allows 16 (its MAX_BUSNAME: a
+kernel interface name); espsim's buses are names, not interfaces, and its own harness names
+them ``sil-<pid>-<n>-plant`` and longer, so it allows 64."""
 HI = b"< hi >"
 OK = b"< ok >"
 ECHO = b"< echo >"

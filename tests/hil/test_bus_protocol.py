@@ -188,7 +188,7 @@ def test_commands_in_each_mode() -> None:
         (b"< open vcan0 >", "bcm", UNKNOWN),  # one bus per connection
         (b"< open vcan0 >", "raw", UNKNOWN),
         (b"< open >", "nobus", b"< error could not open bus >"),
-        (b"< open " + b"x" * 17 + b" >", "nobus", b"< error could not open bus >"),
+        (b"< open " + b"x" * 65 + b" >", "nobus", b"< error could not open bus >"),
         (b"< vcan0 B 1 2 >", "nobus", b"< error configuring interface vcan0 >"),
         (b"< vcan0 C 0 2 0 >", "nobus", b"< error configuring interface vcan0 >"),
         (b"< vcan0 X 1 >", "nobus", b"< configuration operation not supported X >"),

@@ -72,7 +72,7 @@ def test_unknown_commands_before_open(server: BusServer, peers: list[Peer]) -> N
     a = _peer(server, peers)
     assert a.ask(b"< rawmode >") == b"< error unknown command >"
     assert a.ask(b"< send 123 0 >") == b"< error unknown command >"
-    assert a.ask(b"< open " + b"n" * 17 + b" >") == b"< error could not open bus >"
+    assert a.ask(b"< open " + b"n" * 65 + b" >") == b"< error could not open bus >"
     assert a.ask(b"< echo >") == b"< echo >"
 
 
