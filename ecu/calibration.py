@@ -246,6 +246,18 @@ class Traction:
     driver_brake_bar: float = param(
         non_negative, "bar", "inactive while the master cylinder is above this", 2.0
     )
+    wheel_speed_filter_s: float = param(
+        non_negative,
+        "s",
+        "1/ω of the driven wheels' alpha-beta speed trackers (sensor noise; 0: raw speeds)",
+        0.015,
+    )
+    free_speed_filter_s: float = param(
+        non_negative,
+        "s",
+        "1/ω of the undriven wheels' mean-speed tracker (the slips' reference; 0: raw)",
+        0.1,
+    )
     target_slip: float = param(
         between(0.0, 1.0), "-", "the engine holds the mean slip here (at no acceleration)", 0.025
     )
@@ -303,6 +315,19 @@ class Traction:
     brake_target_slip_difference: float = param(
         between(0.0, 1.0), "-", "the brake holds the spinning wheel this far above the other", 0.02
     )
+    brake_target_slip: float = param(
+        between(0.0, 1.0),
+        "-",
+        "the braked wheel's own slip is held below this too (0: only the difference)",
+        0.02,
+    )
+    brake_stall_acceleration_mps2: float = param(
+        non_negative,
+        "m/s²",
+        "with brake_target_slip: a braked wheel below its targets while the car accelerates "
+        "less than this is released at the full rate (the brake eats drive torque)",
+        0.3,
+    )
     brake_gain_bar: float = param(
         non_negative, "bar", "brake pressure per unit of slip above its target (P)", 50.0
     )
@@ -311,6 +336,16 @@ class Traction:
     )
     brake_release_share: float = param(
         between(0.0, 1.0), "-", "the integrator releases at this share of its build rate", 0.3
+    )
+    brake_build_rate_bar_per_s: float = param(
+        non_negative,
+        "bar/s",
+        "the HCU's pressure build rate above the master cylinder (return pump): the brake's "
+        "integrator runs no further ahead of the pressure built (0: no anti-windup)",
+        300.0,
+    )
+    brake_dump_rate_bar_per_s: float = param(
+        positive, "bar/s", "the HCU's dump rate (outlet valve), for the same pressure model", 600.0
     )
     max_brake_bar: float = param(positive, "bar", "brake target at most", 100.0)
     brake_max_speed_mps: float = param(

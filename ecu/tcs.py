@@ -13,6 +13,11 @@ and gave all the torque back. The brake compares the wheels of an axle over
 ``max(v_ref, brake_min_reference_speed_mps)``. Thresholds and gains from
 :class:`~ecu.calibration.Traction`.
 
+The wheel speeds are tracked first (:class:`SpeedTracker`, critically damped alpha-beta
+filters: the driven wheels over ``wheel_speed_filter_s``, the undriven wheels' mean, the
+reference, over ``free_speed_filter_s``): the sensors' 0.1 km/h noise is 0.05 slip at 0.6 m/s,
+and the fast cut and the brake's entry took it for spin (issue 14 §5, branch tcs4).
+
 - **Engine**: a PI controller on the driven wheels' mean slip against a target that starts
   at ``target_slip`` (below a slippery tire's peak: past it the wheel spins up within a cycle)
   and grows with the car's acceleration, a measure of the grip (``target_slip_per_mps2`` × the
@@ -20,7 +25,8 @@ and gave all the torque back. The brake compares the wheels of an axle over
   goes below 0, so the reduction falls back to nothing once the wheels grip. The PI sees the
   mean slip low-passed over ``engine_slip_filter_s`` and gives torque back at
   ``engine_release_share`` of its rate (at its full rate while a wheel is braked); a brake
-  target above ``engine_brake_limit_bar`` counts as slip error too (split μ: the differential
+  target (with the HCU model: the built pressure) above ``engine_brake_limit_bar`` counts as
+  slip error too (split μ: the differential
   would pass the gripping wheel more than it holds).
   Fast cut: while the mean slip exceeds ``fast_cut_slip`` the integrator is raised to the
   proportional cut, so a large spin removes torque at once and the cut stays when the slip
@@ -31,8 +37,15 @@ and gave all the torque back. The brake compares the wheels of an axle over
   whose slip exceeds its partner's and the vehicle's by ``brake_entry_slip_difference`` is
   braked by a PI controller on ``λ_wheel − λ_partner`` against
   ``brake_target_slip_difference``, so the open differential passes the torque the spinning
-  wheel cannot to the gripping one (and the engine is not pulled into the limiter); the
-  integrator releases at ``brake_release_share`` of its build rate. The wheel
+  wheel cannot to the gripping one (and the engine is not pulled into the limiter), and on its
+  own slip against ``brake_target_slip`` (the larger error counts: held only next to a
+  gripping wheel that slips 3 %, an ice tire sits past its peak and runs away); the
+  integrator releases at ``brake_release_share`` of its build rate (at its full rate while
+  the car accelerates less than ``brake_stall_acceleration_mps2``: the brake then only eats
+  the drive torque). Anti-windup against the HCU: the channel models the wheel's pressure
+  from its targets at ``brake_build_rate_bar_per_s`` / ``brake_dump_rate_bar_per_s`` and its
+  integrator runs no further ahead of it than one cycle's build; the engine's brake limit
+  compares this built pressure, not the target running ahead of it. The wheel
   is released when the controller's pressure is back at 0; no brake above
   ``brake_max_speed_mps``.
 
@@ -46,6 +59,7 @@ Everything is released while the driver brakes (master cylinder above ``driver_b
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from espsim.ecu.allocation import Flags, Wheels
@@ -72,6 +86,51 @@ class TcsCommand(NamedTuple):
     torque_reduction_pct: float
 
 
+class SpeedTracker:
+    """A critically damped alpha-beta (g-h) tracker of one speed (m/s) and its rate (m/s²):
+    white sensor noise is smoothed without the lag a low-pass has on a ramp (a launching
+    car, a wheel spinning up). ``time_constant_s`` is 1/ω of the tracker (0: the raw
+    speed passes)."""
+
+    def __init__(self, time_constant_s: float) -> None:
+        self.time_constant_s = time_constant_s
+        self.speed = 0.0
+        """m/s: the tracked speed."""
+        self.rate = 0.0
+        """m/s²: the tracked rate of change."""
+        self.started = False
+        self._dt = -1.0
+        self._g = 1.0
+        self._h = 0.0
+
+    def reset(self) -> None:
+        self.started = False
+        self.rate = 0.0
+
+    def update(self, dt: float, measured: float) -> float:
+        """The tracked speed after the measurement ``measured`` (m/s), ``dt`` s after the
+        previous one."""
+        tau = self.time_constant_s
+        if tau <= 0.0:
+            self.speed = measured
+            return measured
+        if not self.started:
+            self.started = True
+            self.speed = measured
+            self.rate = 0.0
+            return measured
+        if dt != self._dt:  # g = 1 − θ², h = (1 − θ)², θ = e^(−dt/τ) (fading memory)
+            theta = math.exp(-dt / tau)
+            self._dt = dt
+            self._g = 1.0 - theta * theta
+            self._h = (1.0 - theta) * (1.0 - theta)
+        predicted = self.speed + self.rate * dt
+        residual = measured - predicted
+        self.speed = predicted + self._g * residual
+        self.rate += self._h * residual / dt
+        return self.speed
+
+
 class BrakeChannel:
     """The brake-slip controller of one driven wheel against the other wheel of its axle."""
 
@@ -82,15 +141,27 @@ class BrakeChannel:
         """bar: the integrator of the PI controller."""
         self.target = 0.0
         """bar: the target pressure of the last cycle (0 while released)."""
+        self.pressure = 0.0
+        """bar: the wheel's pressure as the HCU's build and dump rates let it follow the
+        targets (a model; 0 while released or without ``brake_build_rate_bar_per_s``)."""
 
     def release(self) -> None:
         self.active = False
         self.integral = 0.0
         self.target = 0.0
+        self.pressure = 0.0
 
-    def step(self, dt: float, slip: float, partner_slip: float, partner_braked: bool) -> float:
+    def step(
+        self,
+        dt: float,
+        slip: float,
+        partner_slip: float,
+        partner_braked: bool,
+        accelerating: bool = True,
+    ) -> float:
         """One cycle; the target pressure (bar), 0 while the wheel is not braked. A wheel
-        whose partner is braked is not (one spinning wheel per axle)."""
+        whose partner is braked is not (one spinning wheel per axle). ``accelerating``: the
+        car gains speed (the gripping wheel drives it)."""
         cal = self.cal
         difference = slip - partner_slip
         if not self.active:
@@ -100,11 +171,25 @@ class BrakeChannel:
             self.active = True
             self.integral = 0.0
         error = difference - cal.brake_target_slip_difference
-        limit = cal.max_brake_bar
+        own = slip - cal.brake_target_slip
         rate = cal.brake_integral_bar_per_s
-        if error < 0.0:
+        stalled = False
+        if cal.brake_target_slip > 0.0:
+            # its own slip too: next to a gripping wheel that slips a few %, an ice tire held
+            # by the difference alone would sit past its peak, where it runs away
+            error = max(error, own)
+            # below its targets while the car does not accelerate: the brake only eats the
+            # drive torque (uniform low μ), so it is released at its full rate
+            stalled = error < 0.0 and not accelerating
+        if error < 0.0 and not stalled:
             rate *= cal.brake_release_share
+        limit = cal.max_brake_bar
         integral = self.integral + rate * error * dt
+        build = cal.brake_build_rate_bar_per_s * dt
+        if build > 0.0 and error > 0.0:
+            # anti-windup against the HCU's build rate: the integrator runs no further ahead
+            # of the pressure the valves can have built by the next cycle
+            integral = min(integral, max(self.integral, self.pressure + build))
         integral = min(limit, max(0.0, integral))
         self.integral = integral
         target = min(limit, max(0.0, cal.brake_gain_bar * error + integral))
@@ -112,6 +197,9 @@ class BrakeChannel:
             self.release()
             return 0.0
         self.target = target
+        if build > 0.0:
+            dump = cal.brake_dump_rate_bar_per_s * dt
+            self.pressure += min(build, max(-dump, target - self.pressure))
         return target
 
 
@@ -148,6 +236,10 @@ class TractionControl:
         """m/s²: the reference speed's derivative, low-pass filtered (≥ 0 used)."""
         self.target_slip = cal.target_slip
         """The engine controller's slip target of the last cycle, −."""
+        self.wheel_trackers = [SpeedTracker(cal.wheel_speed_filter_s) for _ in range(4)]
+        """The driven wheels' speed trackers (FL FR RL RR; the undriven ones unused)."""
+        self.free_tracker = SpeedTracker(cal.free_speed_filter_s)
+        """The undriven wheels' mean speed tracker."""
 
     def reset(self) -> None:
         """Release every wheel and give the driver's torque back."""
@@ -168,11 +260,22 @@ class TractionControl:
         cal = self.cal
         v_ref = reference_speed_mps
         undriven = self.undriven
-        if undriven and v_ref <= cal.brake_max_speed_mps:
-            # the reference speed drifts up while the TCS brakes (it then trusts no wheel):
-            # the undriven wheels roll with the car (the brake works only at these speeds)
-            free = sum(wheel_speeds_mps[i] for i in undriven) / len(undriven)
-            v_ref = min(v_ref, free)
+        if undriven:
+            free = self.free_tracker.update(
+                dt, sum(wheel_speeds_mps[i] for i in undriven) / len(undriven)
+            )
+            if v_ref <= cal.brake_max_speed_mps:
+                # the reference speed drifts up while the TCS brakes (it then trusts no
+                # wheel): the undriven wheels roll with the car (the brake works only here)
+                v_ref = min(v_ref, free)
+        trackers = self.wheel_trackers
+        driven = self.driven
+        wheel_speeds_mps = (
+            trackers[0].update(dt, wheel_speeds_mps[0]) if driven[0] else wheel_speeds_mps[0],
+            trackers[1].update(dt, wheel_speeds_mps[1]) if driven[1] else wheel_speeds_mps[1],
+            trackers[2].update(dt, wheel_speeds_mps[2]) if driven[2] else wheel_speeds_mps[2],
+            trackers[3].update(dt, wheel_speeds_mps[3]) if driven[3] else wheel_speeds_mps[3],
+        )
         self.reference = v_ref
         if self.last_reference >= 0.0:
             rate = (v_ref - self.last_reference) / dt
@@ -195,6 +298,7 @@ class TractionControl:
         channels = self.channels
         targets = [0.0, 0.0, 0.0, 0.0]
         brake_allowed = v_ref <= cal.brake_max_speed_mps
+        accelerating = self.acceleration > cal.brake_stall_acceleration_mps2
         counted = 0.0  # the driven slips as the engine controller sees them, summed
         for left, right in self.axles:
             for wheel, other_wheel in ((left, right), (right, left)):
@@ -202,7 +306,7 @@ class TractionControl:
                 other = channels[other_wheel]
                 if brake_allowed:
                     targets[wheel] = channel.step(
-                        dt, brake_slips[wheel], brake_slips[other_wheel], other.active
+                        dt, brake_slips[wheel], brake_slips[other_wheel], other.active, accelerating
                     )
                 elif channel.active:
                     channel.release()
@@ -214,6 +318,10 @@ class TractionControl:
         self.engine_slip = mean
         braking = any(channel.active for channel in channels)
         brake_bar = max(targets)
+        if cal.brake_build_rate_bar_per_s > 0.0:
+            # the pressure the valves have built, not the target running ahead of it: the
+            # engine keeps the gripping wheel's torque while the brake is still building
+            brake_bar = max(channel.pressure for channel in channels)
         self.reduction_pct = self._engine(dt, mean, braking, brake_bar)
         axle = self._axle_brake(dt, mean) if brake_allowed else self._axle_release()
         if axle > 0.0:

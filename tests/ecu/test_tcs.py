@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import pytest
 
 from espsim.ecu.calibration import Traction, load_calibration
-from espsim.ecu.tcs import TractionControl
+from espsim.ecu.tcs import SpeedTracker, TractionControl
 from espsim.plant.driver import DriverInput, SplitMu
 from espsim.plant.simulation import PlantSimulation
 from espsim.plant.vehicle import load_vehicle
@@ -127,7 +127,9 @@ def test_a_single_spinning_wheel_is_braked_and_the_driver_overrides() -> None:
 
 
 def test_both_driven_wheels_spinning_cut_the_torque_at_once() -> None:
-    traction = TractionControl(Traction())
+    # raw speeds: the steps below are the controller's input as they are (the trackers would
+    # smooth a 1 m/s jump over a few cycles, see the tracker's test)
+    traction = TractionControl(Traction(wheel_speed_filter_s=0.0, free_speed_filter_s=0.0))
     command = traction.step(CYCLE_S, (1.0, 1.0, 0.0, 0.0), 0.0, 0.0)  # standstill: v_min
     assert traction.slips[0] == pytest.approx(2.0)
     assert command.torque_reduction_pct == Traction().max_reduction_pct
@@ -142,3 +144,25 @@ def test_both_driven_wheels_spinning_cut_the_torque_at_once() -> None:
 
 def test_the_tcs_section_is_optional() -> None:
     assert load_calibration("sedan").tcs == Traction()  # the packaged section: the defaults
+
+
+def test_the_speed_tracker_smooths_noise_and_follows_a_ramp_without_lag() -> None:
+    import random
+
+    rng = random.Random(7)
+    tracker, dt, slope = SpeedTracker(0.1), CYCLE_S, 2.0  # a car at 2 m/s²
+    raw_errors, errors = [], []
+    for k in range(300):
+        true = 1.0 + slope * k * dt
+        measured = true + rng.gauss(0.0, 0.028)  # 0.1 km/h, the sedan's wheel-speed noise
+        estimate = tracker.update(dt, measured)
+        if k >= 100:  # settled
+            raw_errors.append(measured - true)
+            errors.append(estimate - true)
+    rms = math.sqrt(sum(e * e for e in errors) / len(errors))
+    raw_rms = math.sqrt(sum(e * e for e in raw_errors) / len(raw_errors))
+    assert rms < 0.5 * raw_rms, (rms, raw_rms)
+    assert abs(sum(errors) / len(errors)) < 0.01  # no lag on the ramp (a low-pass: 0.2 m/s)
+    assert tracker.rate == pytest.approx(slope, abs=0.5)
+    off = SpeedTracker(0.0)
+    assert off.update(dt, 3.0) == 3.0 and off.update(dt, 5.0) == 5.0  # 0: the raw speed

@@ -48,11 +48,5 @@ def test_the_low_mu_launch_slip_stays_within_the_target() -> None:
     _slip_within_the_target("launch")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 14 §5 not met on split mu: driven slip after 0.5 s, seeds 0-4: "
-    "0.15/0.26/0.38/0.47/0.21 (final 24.1/16.9/22.8/19.5/22.8 km/h, ESP off 8.6): the brake "
-    "PI on the ice wheel cycles (14-28 bar) and lets it run 0.2-0.4 m/s ahead",
-)
 def test_the_split_mu_launch_slip_stays_within_the_target() -> None:
     _slip_within_the_target("launch-split-mu")
