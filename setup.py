@@ -56,6 +56,7 @@ COMPILED = [
     "ecu/reference_speed.py",
     "ecu/side_slip.py",
     "ecu/speed.py",
+    "ecu/task.py",
     "ecu/tcs.py",
     # the plant: every 1 ms step
     "plant/driver.py",

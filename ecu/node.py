@@ -1,14 +1,11 @@
 """The ESP ECU as a CAN node: a 10 ms task driven by a clock, frames only through the codec.
 
-With ``sync_on`` (e.g. ``IMU_YawRateAccel``) the task runs as soon as that message arrives, as
-ECUs synchronise their task to a sensor cluster; the 10 ms grid (stretched by 20 %) is the
-fallback when it does not come. Without it the task is purely time-triggered.
-
-Each cycle: apply timeouts, turn the usable messages into :class:`~ecu.esp.EspInputs`, run
-:class:`~ecu.esp.EspFunction`, send ``ESP_BrakeRequest`` and ``ESP_EngineRequest`` (every
-cycle), ``ESP_Status`` (every 2nd) and ``ESP_Monitor`` (every 10th). The compute time of every
-cycle is measured; a cycle that takes longer than its period, or starts a period late, is a
-deadline overrun.
+The task's schedule (on the sensor cluster's frame or the 10 ms grid) and its deadline monitor
+are :class:`~espsim.ecu.task.PeriodicTask`'s. Each cycle: apply timeouts, turn the usable
+messages into :class:`~ecu.esp.EspInputs`, run the ECU algorithm (espsim's
+:class:`~ecu.esp.EspFunction` unless another is given), send ``ESP_BrakeRequest`` and
+``ESP_EngineRequest`` (every cycle), ``ESP_Status`` (every 2nd) and ``ESP_Monitor`` (every
+10th).
 """
 
 from __future__ import annotations
@@ -27,14 +24,10 @@ from espsim.ecu.calibration import Calibration
 from espsim.ecu.diagnostics import DtcMemory
 from espsim.ecu.esp import EspFunction, EspInputs, EspOutputs, EspState, InputHealth
 from espsim.ecu.interface import EcuAlgorithm, EcuFactory
+from espsim.ecu.task import PERIOD_S, PeriodicTask
 
 log = logging.getLogger(__name__)
 
-PERIOD_S = 0.010
-SYNC_MIN_GAP = 0.5
-"""With ``sync_on``: a sync frame starts a cycle only this many periods after the last one."""
-SYNC_FALLBACK = 1.2
-"""With ``sync_on``: without a sync frame, the next cycle runs this many periods later."""
 WHEELS = ("FL", "FR", "RL", "RR")
 _WHEEL_SPEEDS = tuple(f"WSS_Speed{w}" for w in WHEELS)
 _PRESSURES = tuple(f"HCU_Pressure{w}" for w in WHEELS)
@@ -43,7 +36,7 @@ _ENGINE = "EMS_EngineTorque"
 """The engine ECU's message: watched for lost communication (U0100)."""
 
 
-class EcuNode:
+class EcuNode(PeriodicTask):
     """The ESP ECU on ``bus``; ``poll(now)`` is called by a clock-driven loop (≥ 100 Hz)."""
 
     def __init__(
@@ -56,33 +49,14 @@ class EcuNode:
         sync_on: str | None = None,
         algorithm: EcuFactory | None = None,
     ) -> None:
-        self.bus = bus
-        self.codec = codec
+        super().__init__(bus, codec, period_s, sync_on, "ESP")
         make: EcuFactory = EspFunction if algorithm is None else algorithm
         self.esp: EcuAlgorithm = make(calibration, enabled=enabled)
         """The ECU algorithm: espsim's ESP function unless ``algorithm`` (a factory called
         as ``algorithm(calibration, enabled=...)``, :mod:`espsim.ecu.interface`) is given."""
-        self.tx = codec.transmitter()
-        self.rx = codec.receiver()
-        self.period_s = period_s
-        self.cycles = 0
-        self.overruns = 0
-        self.cycle_times_s: list[float] = []
-        self.sent: dict[str, int] = {}
-        self.send_errors = 0
-        self.fault: str | None = None
         self.last_output: EspOutputs | None = None
         self.on_cycle: Callable[[float, EspOutputs], None] | None = None
         """Called after every cycle with its time and outputs (traces, reports)."""
-        self._next_cycle: float | None = None
-        self._last_cycle: float | None = None
-        self._sync_id = None if sync_on is None else codec.network.message(sync_on).frame_id
-        self._sync_pending = False
-        """A usable sync frame arrived since the last poll."""
-        self._last_sync: float | None = None
-        """``now`` of the poll that took the last sync frame."""
-        self._overrun_flag = False
-        self._max_since_monitor = 0.0
         net = codec.network
         self._specs = {
             name: net.message(name)
@@ -91,55 +65,6 @@ class EcuNode:
         self._invalid_wheel = [
             net.message("WSS_WheelSpeeds").signal(f"WSS_Speed{w}").to_physical(8191) for w in WHEELS
         ]
-
-    # -- the task --------------------------------------------------------------------------
-    def poll(self, now: float) -> None:
-        """Take pending frames; run the 10 ms cycle when it is due (or, with ``sync_on``, as
-        soon as the sync message arrives)."""
-        recv = self.bus.recv
-        while (msg := recv(timeout=0.0)) is not None:
-            self.on_frame(msg, now)
-        synced, self._sync_pending = self._sync_pending, False
-        if synced:
-            self._last_sync = now
-        if self._next_cycle is None:
-            self._next_cycle = now
-        if (
-            synced
-            and self._last_cycle is not None
-            and now - self._last_cycle >= SYNC_MIN_GAP * (self.period_s)
-        ):
-            # the cycle follows its sensor frame; the time grid is only the fallback
-            self._next_cycle = now
-        if now + 1e-9 < self._next_cycle:
-            return
-        late = now - self._next_cycle
-        if late > self.period_s:  # a whole period missed: the deadline has passed
-            missed = int(late // self.period_s)
-            self._count_overrun(now, missed, f"started {late * 1000:.1f} ms late")
-            self._next_cycle += self.period_s * missed
-        self._next_cycle += self.period_s * (SYNC_FALLBACK if self._sync_id is not None else 1.0)
-        self._last_cycle = now
-        self.run_cycle(now)
-
-    def next_deadline_s(self) -> float | None:
-        """When the next sync frame is expected (one period after the last), s; None without
-        ``sync_on`` or before the first. A real-time loop can be awake for it."""
-        if self._last_sync is None:
-            return None
-        return self._last_sync + self.period_s
-
-    def on_frame(self, msg: can.Message, now: float) -> None:
-        """Check one frame received at ``now`` (the next ``poll`` takes the rest and runs the
-        cycle if this was the sync message). For loops that wait on the bus themselves."""
-        status = self.rx.receive(msg, now)
-        if (
-            msg.arbitration_id == self._sync_id
-            and not msg.is_extended_id
-            and status is not None
-            and status.usable
-        ):
-            self._sync_pending = True
 
     def run_cycle(self, now: float) -> None:
         start = time.perf_counter()
@@ -165,23 +90,9 @@ class EcuNode:
             out = self._fault_output()
             self.last_output = out
             self._send_outputs(now, out)
-        elapsed = time.perf_counter() - start
-        self.cycles += 1
-        self.cycle_times_s.append(elapsed)
-        self._max_since_monitor = max(self._max_since_monitor, elapsed)
-        if elapsed > self.period_s:
-            self._count_overrun(now, 1, f"took {elapsed * 1000:.2f} ms")
+        self.cycle_done(now, time.perf_counter() - start)
         if self.on_cycle is not None:
             self.on_cycle(now, out)
-
-    def _count_overrun(self, now: float, count: int, why: str) -> None:
-        before = self.overruns
-        self.overruns += count
-        self._overrun_flag = True
-        if before == 0 or before // 100 != self.overruns // 100:  # the first, then every 100th
-            log.warning(
-                "ESP cycle at t=%.3f s %s: %d deadline overrun(s) so far", now, why, self.overruns
-            )
 
     # -- frames in -------------------------------------------------------------------------
     def inputs(self, now: float) -> EspInputs:
@@ -269,19 +180,7 @@ class EcuNode:
                 },
             )
         if self.cycles % 10 == 0:
-            last = self.cycle_times_s[-1] * 1000 if self.cycle_times_s else 0.0
-            self._send(
-                "ESP_Monitor",
-                now,
-                {
-                    "ESPMon_Overrun": int(self._overrun_flag),
-                    "ESPMon_OverrunCount": min(self.overruns, 65535),
-                    "ESPMon_CycleTimeMax": self._max_since_monitor * 1000,
-                    "ESPMon_CycleTimeLast": last,
-                },
-            )
-            self._overrun_flag = False
-            self._max_since_monitor = 0.0
+            self._send("ESP_Monitor", now, self.monitor_values())
 
     def _send(self, name: str, now: float, values: dict[str, float]) -> None:
         spec = self._specs[name]
@@ -315,20 +214,8 @@ class EcuNode:
 
     # -- reporting -------------------------------------------------------------------------
     def summary(self) -> dict[str, object]:
-        times = sorted(self.cycle_times_s)
-        n = len(times)
-
-        def pct(q: float) -> float | None:
-            return times[min(n - 1, int(q * n))] * 1000 if n else None
-
         return {
-            "cycles": self.cycles,
-            "deadline_overruns": self.overruns,
-            "cycle_ms": {
-                "median": pct(0.5),
-                "p99": pct(0.99),
-                "max": times[-1] * 1000 if n else None,
-            },
+            **self.timing_summary(),
             "sent": dict(self.sent),
             "send_errors": self.send_errors,
             "received": self.rx.summary(),

@@ -1,9 +1,10 @@
 """An FMU (FMI 2.0 or 3.0 co-simulation) as the ESP ECU on the bus: frames in and out through
 espsim's codec, the FMU stepped every 10 ms cycle.
 
-Each cycle (the schedule of :class:`espsim.ecu.node.EcuNode`: on the grid, or on the
-``sync_on`` message): apply timeouts, set the FMU's inputs from the decoded signals (E2E and
-timeout checks by the codec's receiver), make one 10 ms communication step, read its outputs
+Each cycle (the schedule of :class:`espsim.ecu.task.PeriodicTask`, as espsim's ECU: on the
+grid, or on the ``sync_on`` message): apply timeouts, set the FMU's inputs from the decoded
+signals (E2E and timeout checks by the codec's receiver), make one 10 ms communication step,
+read its outputs
 and send ``ESP_BrakeRequest`` and ``ESP_EngineRequest`` (every cycle), ``ESP_Status`` (every
 2nd) and ``ESP_Monitor`` (every 10th), with espsim's counters and CRCs, values saturated at the
 DBC range. The FMU's time is the number of cycles times 10 ms from the first cycle (the SIL
@@ -22,15 +23,13 @@ import can
 
 from espsim.dbc import Codec
 from espsim.ecu.esp import EspState
+from espsim.ecu.task import PERIOD_S, PeriodicTask
 from espsim.hil.fmi import EcuFmu
 from espsim.hil.fmi.fmu import Fmu, open_fmu, read_description
 from espsim.hil.fmi.fmu_map import FmuMap, load_map
 
 log = logging.getLogger(__name__)
 
-PERIOD_S = 0.010
-SYNC_MIN_GAP = 0.5
-SYNC_FALLBACK = 1.2
 """As :mod:`espsim.ecu.node`: a sync frame starts a cycle only this many periods after the
 last one; without one, the next cycle runs this many periods later."""
 MESSAGES = ("ESP_BrakeRequest", "ESP_EngineRequest", "ESP_Status", "ESP_Monitor")
@@ -39,7 +38,7 @@ EVERY = {"ESP_BrakeRequest": 1, "ESP_EngineRequest": 1, "ESP_Status": 2, "ESP_Mo
 _MONITOR = "ESP_Monitor"
 
 
-class FmuEcuNode:
+class FmuEcuNode(PeriodicTask):
     """The FMU ECU on ``bus``; ``poll(now)`` is called by a clock-driven loop (≥ 100 Hz)."""
 
     esp = None
@@ -56,28 +55,11 @@ class FmuEcuNode:
         sync_on: str | None = None,
         period_s: float = PERIOD_S,
     ) -> None:
-        self.bus = bus
-        self.codec = codec
+        super().__init__(bus, codec, period_s, sync_on, "FMU ECU")
         self.map = fmu_map
         self.fmu = fmu
         self.enabled = enabled
-        self.tx = codec.transmitter()
-        self.rx = codec.receiver()
-        self.period_s = period_s
-        self.cycles = 0
-        self.overruns = 0
-        self.cycle_times_s: list[float] = []
-        self.sent: dict[str, int] = {}
-        self.send_errors = 0
-        self.fault: str | None = None
         self.on_cycle = None
-        self._next_cycle: float | None = None
-        self._last_cycle: float | None = None
-        self._sync_id = None if sync_on is None else codec.network.message(sync_on).frame_id
-        self._sync_pending = False
-        self._last_sync: float | None = None
-        self._overrun_flag = False
-        self._max_since_monitor = 0.0
         self._initialized = False
         net = codec.network
         self._specs = {name: net.message(name) for name in MESSAGES}
@@ -107,49 +89,6 @@ class FmuEcuNode:
             for s in spec.signals
         }
 
-    # -- the task (the schedule of espsim's EcuNode) --------------------------------------------
-    def poll(self, now: float) -> None:
-        """Take pending frames; run the 10 ms cycle when it is due."""
-        recv = self.bus.recv
-        while (msg := recv(timeout=0.0)) is not None:
-            self.on_frame(msg, now)
-        synced, self._sync_pending = self._sync_pending, False
-        if synced:
-            self._last_sync = now
-        if self._next_cycle is None:
-            self._next_cycle = now
-        if (
-            synced
-            and self._last_cycle is not None
-            and now - self._last_cycle >= SYNC_MIN_GAP * self.period_s
-        ):
-            self._next_cycle = now
-        if now + 1e-9 < self._next_cycle:
-            return
-        late = now - self._next_cycle
-        if late > self.period_s:
-            missed = int(late // self.period_s)
-            self._count_overrun(now, missed, f"started {late * 1000:.1f} ms late")
-            self._next_cycle += self.period_s * missed
-        self._next_cycle += self.period_s * (SYNC_FALLBACK if self._sync_id is not None else 1.0)
-        self._last_cycle = now
-        self.run_cycle(now)
-
-    def next_deadline_s(self) -> float | None:
-        """When the next sync frame is expected, s; None without ``sync_on`` or before it."""
-        return None if self._last_sync is None else self._last_sync + self.period_s
-
-    def on_frame(self, msg: can.Message, now: float) -> None:
-        """Check one frame received at ``now``."""
-        status = self.rx.receive(msg, now)
-        if (
-            msg.arbitration_id == self._sync_id
-            and not msg.is_extended_id
-            and status is not None
-            and status.usable
-        ):
-            self._sync_pending = True
-
     def run_cycle(self, now: float) -> None:
         start = time.perf_counter()
         self.rx.update(now)
@@ -163,12 +102,7 @@ class FmuEcuNode:
         if values is None:
             values = self._safe_state(EspState.FAULT if self.fault else EspState.OFF)
         self._send_all(now, values)
-        elapsed = time.perf_counter() - start
-        self.cycles += 1
-        self.cycle_times_s.append(elapsed)
-        self._max_since_monitor = max(self._max_since_monitor, elapsed)
-        if elapsed > self.period_s:
-            self._count_overrun(now, 1, f"took {elapsed * 1000:.2f} ms")
+        self.cycle_done(now, time.perf_counter() - start)
 
     def _step(self, now: float) -> dict[str, dict[str, float]]:
         fmu = self.fmu
@@ -210,18 +144,6 @@ class FmuEcuNode:
         values["ESP_Status"]["ESP_WarningLamp"] = 1.0 if state == EspState.FAULT else 0.0
         return values
 
-    def _count_overrun(self, now: float, count: int, why: str) -> None:
-        before = self.overruns
-        self.overruns += count
-        self._overrun_flag = True
-        if before == 0 or before // 100 != self.overruns // 100:
-            log.warning(
-                "FMU ECU cycle at t=%.3f s %s: %d deadline overrun(s) so far",
-                now,
-                why,
-                self.overruns,
-            )
-
     # -- frames out ----------------------------------------------------------------------------
     def _send_all(self, now: float, values: dict[str, dict[str, float]]) -> None:
         for name in MESSAGES:
@@ -242,35 +164,16 @@ class FmuEcuNode:
             self.sent[name] = self.sent.get(name, 0) + 1
 
     def _monitor(self, frame: dict[str, float]) -> None:
-        own = {
-            "ESPMon_Overrun": float(self._overrun_flag),
-            "ESPMon_OverrunCount": float(min(self.overruns, 65535)),
-            "ESPMon_CycleTimeMax": self._max_since_monitor * 1000,
-            "ESPMon_CycleTimeLast": self.cycle_times_s[-1] * 1000 if self.cycle_times_s else 0.0,
-        }
+        own = self.monitor_values()
         for name in self._monitor_own:
-            frame[name] = own.get(name, frame[name])
-        self._overrun_flag = False
-        self._max_since_monitor = 0.0
+            frame[name] = float(own.get(name, frame[name]))
 
     # -- reporting -----------------------------------------------------------------------------
     def summary(self) -> dict[str, object]:
         """The keys of :meth:`espsim.ecu.node.EcuNode.summary`, and the FMU's."""
-        times = sorted(self.cycle_times_s)
-        n = len(times)
-
-        def pct(q: float) -> float | None:
-            return times[min(n - 1, int(q * n))] * 1000 if n else None
-
         desc = self.fmu.description
         return {
-            "cycles": self.cycles,
-            "deadline_overruns": self.overruns,
-            "cycle_ms": {
-                "median": pct(0.5),
-                "p99": pct(0.99),
-                "max": times[-1] * 1000 if n else None,
-            },
+            **self.timing_summary(),
             "sent": dict(self.sent),
             "send_errors": self.send_errors,
             "received": self.rx.summary(),

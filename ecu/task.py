@@ -1,0 +1,168 @@
+"""An ECU's 10 ms task on a CAN bus: when a cycle is due, and its deadline monitor.
+
+With ``sync_on`` (e.g. ``IMU_YawRateAccel``) the task runs as soon as that message arrives, as
+ECUs synchronise their task to a sensor cluster; the 10 ms grid (stretched by 20 %) is the
+fallback when it does not come. Without it the task is purely time-triggered. The compute time
+of every cycle is measured; a cycle that takes longer than its period, or starts a period late,
+is a deadline overrun.
+
+Shared by espsim's ECU node (:class:`espsim.ecu.node.EcuNode`) and the FMU ECU node
+(:class:`espsim.hil.fmi.node.FmuEcuNode`): a subclass implements :meth:`PeriodicTask.run_cycle`
+and calls :meth:`PeriodicTask.cycle_done` at its end.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import can
+
+from espsim.dbc import Codec
+
+log = logging.getLogger(__name__)
+
+PERIOD_S = 0.010
+SYNC_MIN_GAP = 0.5
+"""With ``sync_on``: a sync frame starts a cycle only this many periods after the last one."""
+SYNC_FALLBACK = 1.2
+"""With ``sync_on``: without a sync frame, the next cycle runs this many periods later."""
+
+
+class PeriodicTask:
+    """The task's schedule, frames in (checked by the codec's receiver) and its monitor;
+    ``poll(now)`` is called by a clock-driven loop (≥ 100 Hz). ``what`` names the task in log
+    lines ("ESP", "FMU ECU")."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        codec: Codec,
+        period_s: float = PERIOD_S,
+        sync_on: str | None = None,
+        what: str = "ESP",
+    ) -> None:
+        self.bus = bus
+        self.codec = codec
+        self.tx = codec.transmitter()
+        self.rx = codec.receiver()
+        self.period_s = period_s
+        self.what = what
+        self.cycles = 0
+        self.overruns = 0
+        self.cycle_times_s: list[float] = []
+        self.sent: dict[str, int] = {}
+        self.send_errors = 0
+        self.fault: str | None = None
+        self._next_cycle: float | None = None
+        self._last_cycle: float | None = None
+        self._sync_id = None if sync_on is None else codec.network.message(sync_on).frame_id
+        self._sync_pending = False
+        """A usable sync frame arrived since the last poll."""
+        self._last_sync: float | None = None
+        """``now`` of the poll that took the last sync frame."""
+        self._overrun_flag = False
+        self._max_since_monitor = 0.0
+
+    def poll(self, now: float) -> None:
+        """Take pending frames; run the 10 ms cycle when it is due (or, with ``sync_on``, as
+        soon as the sync message arrives)."""
+        recv = self.bus.recv
+        while (msg := recv(timeout=0.0)) is not None:
+            self.on_frame(msg, now)
+        synced, self._sync_pending = self._sync_pending, False
+        if synced:
+            self._last_sync = now
+        if self._next_cycle is None:
+            self._next_cycle = now
+        if (
+            synced
+            and self._last_cycle is not None
+            and now - self._last_cycle >= SYNC_MIN_GAP * (self.period_s)
+        ):
+            # the cycle follows its sensor frame; the time grid is only the fallback
+            self._next_cycle = now
+        if now + 1e-9 < self._next_cycle:
+            return
+        late = now - self._next_cycle
+        if late > self.period_s:  # a whole period missed: the deadline has passed
+            missed = int(late // self.period_s)
+            self._count_overrun(now, missed, f"started {late * 1000:.1f} ms late")
+            self._next_cycle += self.period_s * missed
+        self._next_cycle += self.period_s * (SYNC_FALLBACK if self._sync_id is not None else 1.0)
+        self._last_cycle = now
+        self.run_cycle(now)
+
+    def next_deadline_s(self) -> float | None:
+        """When the next sync frame is expected (one period after the last), s; None without
+        ``sync_on`` or before the first. A real-time loop can be awake for it."""
+        if self._last_sync is None:
+            return None
+        return self._last_sync + self.period_s
+
+    def on_frame(self, msg: can.Message, now: float) -> None:
+        """Check one frame received at ``now`` (the next ``poll`` takes the rest and runs the
+        cycle if this was the sync message). For loops that wait on the bus themselves."""
+        status = self.rx.receive(msg, now)
+        if (
+            msg.arbitration_id == self._sync_id
+            and not msg.is_extended_id
+            and status is not None
+            and status.usable
+        ):
+            self._sync_pending = True
+
+    def run_cycle(self, now: float) -> None:
+        """One cycle of the task (the subclass's)."""
+        raise NotImplementedError
+
+    def cycle_done(self, now: float, elapsed: float) -> None:
+        """Record a cycle that took ``elapsed`` s of compute time."""
+        self.cycles += 1
+        self.cycle_times_s.append(elapsed)
+        self._max_since_monitor = max(self._max_since_monitor, elapsed)
+        if elapsed > self.period_s:
+            self._count_overrun(now, 1, f"took {elapsed * 1000:.2f} ms")
+
+    def monitor_values(self) -> dict[str, float]:
+        """The ``ESP_Monitor`` signals since the last call (which starts a new interval)."""
+        last = self.cycle_times_s[-1] * 1000 if self.cycle_times_s else 0.0
+        values: dict[str, float] = {
+            "ESPMon_Overrun": int(self._overrun_flag),
+            "ESPMon_OverrunCount": min(self.overruns, 65535),
+            "ESPMon_CycleTimeMax": self._max_since_monitor * 1000,
+            "ESPMon_CycleTimeLast": last,
+        }
+        self._overrun_flag = False
+        self._max_since_monitor = 0.0
+        return values
+
+    def timing_summary(self) -> dict[str, object]:
+        """Cycles, deadline overruns and compute-time percentiles (ms) for reports."""
+        times = sorted(self.cycle_times_s)
+        n = len(times)
+
+        def pct(q: float) -> float | None:
+            return times[min(n - 1, int(q * n))] * 1000 if n else None
+
+        return {
+            "cycles": self.cycles,
+            "deadline_overruns": self.overruns,
+            "cycle_ms": {
+                "median": pct(0.5),
+                "p99": pct(0.99),
+                "max": times[-1] * 1000 if n else None,
+            },
+        }
+
+    def _count_overrun(self, now: float, count: int, why: str) -> None:
+        before = self.overruns
+        self.overruns += count
+        self._overrun_flag = True
+        if before == 0 or before // 100 != self.overruns // 100:  # the first, then every 100th
+            log.warning(
+                "%s cycle at t=%.3f s %s: %d deadline overrun(s) so far",
+                self.what,
+                now,
+                why,
+                self.overruns,
+            )
