@@ -18,7 +18,6 @@ from collections.abc import Callable
 import can
 
 from espsim.dbc import Codec, MessageState
-from espsim.dbc.spec import MessageSpec
 from espsim.dbc.units import KPH_PER_MPS
 from espsim.ecu.calibration import Calibration
 from espsim.ecu.diagnostics import DtcMemory
@@ -183,14 +182,7 @@ class EcuNode(PeriodicTask):
             self._send("ESP_Monitor", now, self.monitor_values())
 
     def _send(self, name: str, now: float, values: dict[str, float]) -> None:
-        spec = self._specs[name]
-        msg = self.tx.encode(name, _saturate(spec, values), timestamp=now)
-        try:
-            self.bus.send(msg)
-        except can.CanError:
-            self.send_errors += 1
-            return
-        self.sent[name] = self.sent.get(name, 0) + 1
+        self.send(self._specs[name], now, values)
 
     def _fault_output(self) -> EspOutputs:
         return EspOutputs(
@@ -228,14 +220,3 @@ def _health(state: MessageState, now: float) -> InputHealth:
     age = None if state.timestamp is None else now - state.timestamp
     health: InputHealth = tuple.__new__(InputHealth, (age, state.timeout_s or 0.03))
     return health
-
-
-def _saturate(spec: MessageSpec, values: dict[str, float]) -> dict[str, float]:
-    """The ECU's own output saturation at the DBC range, in place (before the strict encode)."""
-    for sig in spec.signals:
-        v = values[sig.name]
-        if v < sig.minimum:
-            values[sig.name] = sig.minimum
-        elif v > sig.maximum:
-            values[sig.name] = sig.maximum
-    return values

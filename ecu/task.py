@@ -18,6 +18,7 @@ import logging
 import can
 
 from espsim.dbc import Codec
+from espsim.dbc.spec import MessageSpec
 
 log = logging.getLogger(__name__)
 
@@ -115,6 +116,17 @@ class PeriodicTask:
         """One cycle of the task (the subclass's)."""
         raise NotImplementedError
 
+    def send(self, spec: MessageSpec, now: float, values: dict[str, float]) -> None:
+        """Saturate ``values`` at the DBC range (in place), encode (counter and CRC) and send
+        one frame; a refused send is counted, not raised."""
+        msg = self.tx.encode(spec.name, saturate(spec, values), timestamp=now)
+        try:
+            self.bus.send(msg)
+        except can.CanError:
+            self.send_errors += 1
+            return
+        self.sent[spec.name] = self.sent.get(spec.name, 0) + 1
+
     def cycle_done(self, now: float, elapsed: float) -> None:
         """Record a cycle that took ``elapsed`` s of compute time."""
         self.cycles += 1
@@ -166,3 +178,14 @@ class PeriodicTask:
                 why,
                 self.overruns,
             )
+
+
+def saturate(spec: MessageSpec, values: dict[str, float]) -> dict[str, float]:
+    """An ECU's own output saturation at the DBC range, in place (before the strict encode)."""
+    for sig in spec.signals:
+        v = values[sig.name]
+        if v < sig.minimum:
+            values[sig.name] = sig.minimum
+        elif v > sig.maximum:
+            values[sig.name] = sig.maximum
+    return values

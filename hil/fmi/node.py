@@ -152,16 +152,7 @@ class FmuEcuNode(PeriodicTask):
             frame = values[name]
             if name == _MONITOR:
                 self._monitor(frame)
-            spec = self._specs[name]
-            for sig in spec.signals:  # saturate at the DBC range, as espsim's ECU does
-                frame[sig.name] = min(max(frame[sig.name], sig.minimum), sig.maximum)
-            msg = self.tx.encode(name, frame, timestamp=now)
-            try:
-                self.bus.send(msg)
-            except can.CanError:
-                self.send_errors += 1
-                continue
-            self.sent[name] = self.sent.get(name, 0) + 1
+            self.send(self._specs[name], now, frame)  # saturated at the DBC range
 
     def _monitor(self, frame: dict[str, float]) -> None:
         own = self.monitor_values()
