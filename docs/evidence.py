@@ -16,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from espsim.ecu.calibration import CALIBRATION_DIR
 
@@ -112,6 +113,30 @@ def scenarios() -> None:
             print(f"| {label} | {shown} | " + " | ".join(values) + " |", flush=True)
 
 
+def _series(args: list[str]) -> dict[str, Any]:
+    """``espsim series --json ARGS``'s report."""
+    cmd = ["espsim", "series", "--json", *args]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if not done.stdout.strip():
+        raise SystemExit(f"{' '.join(cmd)} failed:\n{done.stderr}")
+    report: dict[str, Any] = json.loads(done.stdout)
+    return report
+
+
+def _cell(r: dict[str, Any]) -> str:
+    """One series run: yaw-rate ratios, lateral displacement, verdict."""
+    return (
+        f"{r['yaw_rate_ratio_1s']:.2f} / {r['yaw_rate_ratio_1_75s']:.2f}, "
+        f"{r['lateral_displacement_m']:.2f} m, {r['verdict']}"
+    )
+
+
+def _esp_on(runs: list[dict[str, Any]], off: dict[str, Any]) -> dict[str, Any]:
+    """The ESP-on run at ``off``'s amplitude and direction."""
+    key = (off["amplitude_a"], off["direction"])
+    return next(r for r in runs if r["esp"] and (r["amplitude_a"], r["direction"]) == key)
+
+
 def series() -> None:
     base = (CALIBRATION_DIR / "sedan.toml").read_text()
     with tempfile.TemporaryDirectory() as tmp:
@@ -120,27 +145,15 @@ def series() -> None:
             cal = Path(tmp) / f"sedan-ff{gain:g}.toml"
             text = re.sub(r"(?m)^feedforward_gain = .*$", f"feedforward_gain = {gain}", base)
             cal.write_text(text)
-            cmd = ["espsim", "series", "--json", "--calibration", str(cal)]
-            done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-            results[gain] = json.loads(done.stdout)
+            results[gain] = _series(["--calibration", str(cal)])
     print(
         "| amplitude | first steer | ESP off: ratio +1 s / +1.75 s, displacement, verdict "
         "| ESP on, feedforward 0 | ESP on, feedforward 1 |"
     )
     print("|---|---|---|---|---|")
-
-    def on(runs: list[dict], off: dict) -> dict:
-        key = (off["amplitude_a"], off["direction"])
-        return next(r for r in runs if r["esp"] and (r["amplitude_a"], r["direction"]) == key)
-
     runs0, runs1 = results[0.0]["runs"], results[1.0]["runs"]
     for r0 in (r for r in runs0 if not r["esp"]):
-        cells = []
-        for r in (r0, on(runs0, r0), on(runs1, r0)):
-            cells.append(
-                f"{r['yaw_rate_ratio_1s']:.2f} / {r['yaw_rate_ratio_1_75s']:.2f}, "
-                f"{r['lateral_displacement_m']:.2f} m, {r['verdict']}"
-            )
+        cells = [_cell(r) for r in (r0, _esp_on(runs0, r0), _esp_on(runs1, r0))]
         print(
             f"| {r0['amplitude_a']:.1f} A ({r0['amplitude_deg']:.0f}°) | {r0['direction']} | "
             + " | ".join(cells)
@@ -157,32 +170,15 @@ def series() -> None:
 
 def ecus() -> None:
     """The series on the sedan with the packaged ECUs side by side (left first)."""
-    results = {}
-    for ecu in ("espsim", "pd"):
-        cmd = ["espsim", "series", "--json", "--ecu", ecu]
-        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        results[ecu] = json.loads(done.stdout)
+    results = {ecu: _series(["--ecu", ecu]) for ecu in ("espsim", "pd")}
     print(
         "| amplitude | ESP off: ratio +1 s / +1.75 s, displacement, verdict "
         "| `--ecu espsim` (LQR) | `--ecu pd` |"
     )
     print("|---|---|---|---|")
     runs = {ecu: r["runs"] for ecu, r in results.items()}
-
-    def cell(r: dict) -> str:
-        return (
-            f"{r['yaw_rate_ratio_1s']:.2f} / {r['yaw_rate_ratio_1_75s']:.2f}, "
-            f"{r['lateral_displacement_m']:.2f} m, {r['verdict']}"
-        )
-
     for off in (r for r in runs["espsim"] if not r["esp"] and r["direction"] == "left"):
-        key = (off["amplitude_a"], off["direction"])
-        cells = [cell(off)]
-        for ecu in ("espsim", "pd"):
-            on = next(
-                r for r in runs[ecu] if r["esp"] and (r["amplitude_a"], r["direction"]) == key
-            )
-            cells.append(cell(on))
+        cells = [_cell(off)] + [_cell(_esp_on(runs[ecu], off)) for ecu in ("espsim", "pd")]
         print(
             f"| {off['amplitude_a']:.1f} A ({off['amplitude_deg']:.0f}°) | "
             + " | ".join(cells)
