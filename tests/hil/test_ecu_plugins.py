@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import user_ecus
+from cli_runs import run_report
 
 from espsim.ecu.esp import EspFunction
 from espsim.ecu.pd import PdYawController
@@ -49,28 +50,8 @@ def test_sil_process_mode_loads_the_class_in_the_ecu_process(sil: Sil) -> None:
     _holds_front_left(sil, within=8.0)  # the ECU process starts in about a second
 
 
-def _run(tmp_path: Path, capsys: pytest.CaptureFixture[str], *extra: str) -> dict[str, object]:
-    code = main(
-        [
-            "run",
-            "--scenario",
-            "step-steer",
-            "--duration",
-            "2",
-            "--out",
-            str(tmp_path),
-            "--no-plot",
-            "--json",
-            *extra,
-        ]
-    )
-    report: dict[str, object] = json.loads(capsys.readouterr().out)
-    assert code == 0, report
-    return report
-
-
 def test_run_lockstep_with_a_plugin(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    report = _run(tmp_path, capsys, "--lockstep", "--ecu", "user_ecus:HoldFrontLeft")
+    report = run_report(tmp_path, capsys, "--lockstep", "--ecu", "user_ecus:HoldFrontLeft")
     assert report["ecu_algorithm"] == "user_ecus:HoldFrontLeft"
     frames = report["frames"]
     assert isinstance(frames, dict) and frames["ESP_BrakeRequest"]["sent"] >= 190
@@ -79,7 +60,7 @@ def test_run_lockstep_with_a_plugin(tmp_path: Path, capsys: pytest.CaptureFixtur
 
 @pytest.mark.processes
 def test_run_processes_with_a_plugin(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    report = _run(tmp_path, capsys, "--ecu", "user_ecus:HoldFrontLeft")
+    report = run_report(tmp_path, capsys, "--ecu", "user_ecus:HoldFrontLeft")
     assert report["mode"] == "realtime" and report["ecu_algorithm"] == "user_ecus:HoldFrontLeft"
     frames = report["frames"]
     assert isinstance(frames, dict) and frames["ESP_BrakeRequest"]["sent"] >= 150
@@ -131,7 +112,9 @@ def test_the_readme_plugin_example_drives_the_car(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.syspath_prepend(str(Path(__file__).parents[2] / "examples"))
-    report = _run(tmp_path, capsys, "--lockstep", "--ecu", "plugin_ecu:YawRateP", "--duration", "3")
+    report = run_report(
+        tmp_path, capsys, "--lockstep", "--ecu", "plugin_ecu:YawRateP", "--duration", "3"
+    )
     assert report["ecu_algorithm"] == "plugin_ecu:YawRateP"
     assert report["ecu"]["fault"] is None  # type: ignore[index]
     assert report["frames"]["ESP_BrakeRequest"]["sent"] >= 290  # type: ignore[index]

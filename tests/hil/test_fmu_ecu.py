@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-import json
 import sys
 import zipfile
 from pathlib import Path
@@ -12,6 +11,7 @@ from pathlib import Path
 import can
 import fmu_ecus
 import pytest
+from cli_runs import run_report
 
 from espsim.dbc import Codec
 from espsim.dbc.errors import ParameterError
@@ -190,31 +190,11 @@ def test_the_example_map_is_accepted(any_fmu: Path) -> None:
     assert checked.defaults == {("ESP_EngineRequest", "EngReq_Active"): 0.0}
 
 
-def _run(tmp_path: Path, capsys: pytest.CaptureFixture[str], *extra: str) -> dict[str, object]:
-    code = main(
-        [
-            "run",
-            "--scenario",
-            "step-steer",
-            "--duration",
-            "2",
-            "--out",
-            str(tmp_path),
-            "--no-plot",
-            "--json",
-            *extra,
-        ]
-    )
-    report: dict[str, object] = json.loads(capsys.readouterr().out)
-    assert code == 0, report
-    return report
-
-
 def test_run_lockstep_with_an_fmu_ecu(
     any_fmu: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     args = ["--ecu-fmu", str(any_fmu), "--fmu-map", str(fmu_ecus.YAW_LAW_MAP)]
-    report = _run(tmp_path, capsys, "--lockstep", *args)
+    report = run_report(tmp_path, capsys, "--lockstep", *args)
     assert report["ecu_algorithm"] == f"fmu:{any_fmu.name}"
     frames = report["frames"]
     assert isinstance(frames, dict) and frames["ESP_BrakeRequest"]["sent"] == 201
@@ -227,7 +207,7 @@ def test_run_processes_with_an_fmu_ecu(
     any_fmu: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     args = ["--ecu-fmu", str(any_fmu), "--fmu-map", str(fmu_ecus.YAW_LAW_MAP)]
-    report = _run(tmp_path, capsys, *args)
+    report = run_report(tmp_path, capsys, *args)
     assert report["mode"] == "realtime" and report["ecu_algorithm"] == f"fmu:{any_fmu.name}"
     frames = report["frames"]
     assert isinstance(frames, dict) and frames["ESP_BrakeRequest"]["sent"] >= 150
