@@ -116,6 +116,9 @@ class PeriodicTask:
         """One cycle of the task (the subclass's)."""
         raise NotImplementedError
 
+    def close(self) -> None:
+        """Free what the task holds beyond its bus (an FMU ECU: its instance); idempotent."""
+
     def send(self, spec: MessageSpec, now: float, values: dict[str, float]) -> None:
         """Saturate ``values`` at the DBC range (in place), encode (counter and CRC) and send
         one frame; a refused send is counted, not raised."""

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import can.cli
 
@@ -14,10 +13,6 @@ from espsim.hil.commands.options import (
     add_no_esp_argument,
 )
 from espsim.hil.fmi.options import add_fmu_arguments, ecu_fmu_from_args
-
-if TYPE_CHECKING:
-    from espsim.ecu.node import EcuNode
-    from espsim.hil.fmi.node import FmuEcuNode
 
 DESCRIPTION = (
     "Run the ESP ECU's 10 ms task on a python-can bus (vcan0, the espsim bus "
@@ -78,15 +73,15 @@ def run(args: argparse.Namespace) -> int:
     bus = open_bus(args)
     try:
         sync = None if args.sync_on.lower() == "none" else args.sync_on
-        node: EcuNode | FmuEcuNode
-        if fmu is None:
-            node = build_ecu(
-                calibration, bus, Codec(), esp=not args.no_esp, sync_on=sync, ecu=args.ecu
-            )
-        else:
-            from espsim.hil.fmi.node import build_fmu_ecu
-
-            node = build_fmu_ecu(fmu, bus, Codec(), esp=not args.no_esp, sync_on=sync)
+        node = build_ecu(
+            calibration,
+            bus,
+            Codec(),
+            esp=not args.no_esp,
+            sync_on=sync,
+            ecu=args.ecu,
+            ecu_fmu=fmu,
+        )
         name = args.ecu if fmu is None else fmu.label
         announce(f"espsim ecu ready: ECU {name}, calibration {calibration.name}")
         run_realtime(
@@ -100,6 +95,5 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bus.shutdown()
     write_json(args.summary, node.summary())
-    if fmu is not None:
-        node.close()  # type: ignore[union-attr]  # the FMU's instance and unpacked files
+    node.close()  # an FMU ECU: its instance and unpacked files
     return 0 if node.fault is None else 1

@@ -167,9 +167,14 @@ def build_ecu(
     esp: bool = True,
     sync_on: str | None = None,
     ecu: str | EcuFactory = DEFAULT_ECU,
-) -> EcuNode:
-    """The ECU node on ``bus``: the ECU algorithm ``ecu`` (espsim's ESP function by default)
-    with ``calibration``."""
+    ecu_fmu: EcuFmu | None = None,
+) -> EcuNode | FmuEcuNode:
+    """The ECU node on ``bus``: the FMU ``ecu_fmu`` if given (:mod:`espsim.hil.fmi`), else
+    the ECU algorithm ``ecu`` (espsim's ESP function by default) with ``calibration``."""
+    if ecu_fmu is not None:
+        from espsim.hil.fmi.node import build_fmu_ecu
+
+        return build_fmu_ecu(ecu_fmu, bus, codec, esp=esp, sync_on=sync_on)
     from espsim.ecu.node import EcuNode
 
     factory = load_plugin(ECUS, ecu)
@@ -227,15 +232,14 @@ class LockstepRig:
         self.sim = plant.sim
         self.plant = plant.node
         self.truth = plant.truth
-        self.ecu: EcuNode | FmuEcuNode
-        if setup.ecu_fmu is not None:
-            from espsim.hil.fmi.node import build_fmu_ecu
-
-            self.ecu = build_fmu_ecu(setup.ecu_fmu, ecu_bus, self.codec, esp=setup.esp)
-        else:
-            self.ecu = build_ecu(
-                setup.calibration, ecu_bus, self.codec, esp=setup.esp, ecu=setup.ecu
-            )
+        self.ecu = build_ecu(
+            setup.calibration,
+            ecu_bus,
+            self.codec,
+            esp=setup.esp,
+            ecu=setup.ecu,
+            ecu_fmu=setup.ecu_fmu,
+        )
         self.recorder = Recorder(probe, self.trace, writer) if probe is not None else None
         nodes: list[Node] = [self.plant]
         if self.gateway is not None:
@@ -265,9 +269,7 @@ class LockstepRig:
         for bus in self._buses:
             bus.shutdown()
         self._buses.clear()
-        close = getattr(self.ecu, "close", None)  # an FMU ECU frees its instance
-        if close is not None:
-            close()
+        self.ecu.close()  # an FMU ECU frees its instance
 
     def __enter__(self) -> LockstepRig:
         return self
