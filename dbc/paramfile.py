@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import stat
 import sys
 import types
 import typing
@@ -21,6 +22,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from espsim.dbc.errors import ParameterError
+from espsim.dbc.limits import MAX_PARAMETER_FILE_BYTES, MAX_PARAMETER_MAGNITUDE
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -92,16 +94,63 @@ def resolve(name_or_path: str | Path, directory: Path, what: str) -> Path:
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Parse a TOML file; a missing or malformed file raises ParameterError naming it."""
+    """Parse a TOML file. Whatever is wrong with it (missing, a directory, a device or pipe,
+    unreadable, larger than :data:`~dbc.limits.MAX_PARAMETER_FILE_BYTES`, not UTF-8, not
+    TOML) raises ParameterError naming the file and what to do."""
     file = Path(path)
+    name = str(file)
+    try:
+        info = file.stat()
+    except FileNotFoundError:
+        raise ParameterError(name, "", "no such file") from None
+    except OSError as exc:
+        raise ParameterError(name, "", f"cannot read: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise ParameterError(name, "", "is a directory; give a TOML file")
+    if not stat.S_ISREG(info.st_mode):
+        raise ParameterError(name, "", "not a regular file (a device or a pipe); give a TOML file")
+    limit = MAX_PARAMETER_FILE_BYTES
+    if info.st_size > limit:
+        raise ParameterError(
+            name, "", f"{info.st_size} bytes: larger than a parameter file may be ({limit} bytes)"
+        )
     try:
         with file.open("rb") as handle:
-            data: dict[str, Any] = tomllib.load(handle)
-            return data
-    except FileNotFoundError:
-        raise ParameterError(str(file), "", "no such file") from None
+            raw = handle.read(limit + 1)
+    except PermissionError:
+        raise ParameterError(name, "", "cannot read: permission denied (check its mode)") from None
+    except OSError as exc:
+        raise ParameterError(name, "", f"cannot read: {exc.strerror or exc}") from None
+    if len(raw) > limit:  # it grew after stat
+        raise ParameterError(name, "", f"larger than a parameter file may be ({limit} bytes)")
+    return parse_toml(raw, name)
+
+
+def parse_toml(raw: bytes, name: str) -> dict[str, Any]:
+    """The TOML document in ``raw`` (UTF-8, an optional BOM); ParameterError naming ``name``
+    and the offset or line of the first problem."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ParameterError(name, "", "is UTF-16 text; TOML files are UTF-8: save it as UTF-8")
+    if b"\0" in raw:
+        at = raw.index(b"\0")
+        raise ParameterError(name, "", f"binary data (a NUL byte at offset {at}), not TOML text")
+    try:
+        text = raw.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ParameterError(
+            name,
+            "",
+            f"not UTF-8 text (byte 0x{raw[exc.start]:02X} on line {line}, offset {exc.start}; "
+            "Latin-1 or another encoding?): TOML files are UTF-8, save it as UTF-8",
+        ) from None
+    try:
+        data: dict[str, Any] = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(str(file), "", f"not valid TOML: {exc}") from None
+        raise ParameterError(name, "", f"not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ParameterError(name, "", "not valid TOML: nested too deeply") from None
+    return data
 
 
 FILE_KEY = "file_key"
@@ -180,10 +229,12 @@ def _value(hint: Any, raw: Any, file: str, key: str, check: Check | None) -> Any
         value = float(raw)
         if not math.isfinite(value):
             raise ParameterError(file, key, f"{raw!r} is not finite")
+        _within_magnitude(value, file, key)
     elif hint is int:
         if isinstance(raw, bool) or not isinstance(raw, int):
             raise ParameterError(file, key, f"{raw!r} is not an integer")
         value = raw
+        _within_magnitude(value, file, key)
     elif hint is str:
         if not isinstance(raw, str):
             raise ParameterError(file, key, f"{raw!r} is not a string")
@@ -199,6 +250,16 @@ def _value(hint: Any, raw: Any, file: str, key: str, check: Check | None) -> Any
         if problem:
             raise ParameterError(file, key, f"{value!r} {problem}")
     return value
+
+
+def _within_magnitude(value: float, file: str, key: str) -> None:
+    if abs(value) > MAX_PARAMETER_MAGNITUDE:
+        raise ParameterError(
+            file,
+            key,
+            f"{value!r} is beyond ±{MAX_PARAMETER_MAGNITUDE:g}, the largest magnitude a "
+            "parameter may have",
+        )
 
 
 def _key(prefix: str, name: str) -> str:

@@ -178,7 +178,12 @@ def passed_on_to_children(args: argparse.Namespace) -> Iterator[None]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``espsim`` console script; returns the exit code."""
+    """Entry point of the ``espsim`` console script; returns the exit code.
+
+    The one error boundary: every failure ends as one line ``espsim: error: ...`` on stderr
+    and exit 1 (argparse's usage errors exit 2 as argparse does), a traceback only with
+    ``--debug``; output to a closed pipe (``espsim dbc | head``) ends quietly with 0.
+    """
     one_blas_thread()
     words = list(sys.argv[1:] if argv is None else argv)
     command = command_named(words)
@@ -188,19 +193,72 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with passed_on_to_children(args):
             return func(args)
-    except EspsimError as exc:
-        if args.debug:
-            raise
-        print(f"espsim: error: {exc}", file=sys.stderr)
-        return 1
-    except BrokenPipeError:  # e.g. `espsim dbc | head`
-        sys.stderr.close()
-        return 0
     except KeyboardInterrupt:
         if args.debug:
             raise
         print("espsim: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        if stdout_closed():  # e.g. `espsim dbc | head`: the reader has all it wanted
+            quiet_stdout()
+            return 0
+        if args.debug:
+            raise
+        print(f"espsim: error: {failure_text(sys.exc_info()[1])}", file=sys.stderr)
+        return 1
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(f"espsim: error: {failure_text(exc)}", file=sys.stderr)
+        return 1
+
+
+BUS_HINT = "is the bus server (espsim bus) or the CAN interface still there?"
+
+
+def failure_text(exc: BaseException | None) -> str:
+    """The one line that tells the user what failed and what to do."""
+    import can
+
+    if isinstance(exc, EspsimError):
+        return str(exc)
+    if isinstance(exc, (BrokenPipeError, ConnectionResetError, ConnectionAbortedError)):
+        return f"lost the bus connection ({exc.strerror or type(exc).__name__}); {BUS_HINT}"
+    if isinstance(exc, ConnectionRefusedError):
+        return f"nothing listens at the bus address ({exc.strerror}); start espsim bus first"
+    if isinstance(exc, can.CanError):
+        return f"CAN bus: {exc}; {BUS_HINT}"
+    if isinstance(exc, MemoryError):
+        return "out of memory; ask for a shorter run or fewer points (see --help for limits)"
+    if isinstance(exc, OSError) and exc.filename is not None:
+        return f"{exc.filename}: {exc.strerror or exc}"
+    if isinstance(exc, OSError) and exc.strerror:
+        return f"{exc.strerror} ({type(exc).__name__})"
+    name = type(exc).__name__
+    return f"unexpected {name}: {exc} (rerun with --debug for the traceback, and report it)"
+
+
+def stdout_closed() -> bool:
+    """True when standard output is a pipe or socket whose reader has gone (poll: POLLERR
+    or POLLHUP on its descriptor), so a BrokenPipeError came from our output, not a bus."""
+    import select
+
+    try:
+        fd = sys.__stdout__.fileno() if sys.__stdout__ is not None else 1
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        events = dict(poller.poll(0)).get(fd, 0)
+    except (OSError, ValueError):
+        return False
+    return bool(events & (select.POLLERR | select.POLLHUP))
+
+
+def quiet_stdout() -> None:
+    """Point standard output at /dev/null, so the interpreter's final flush does not raise
+    again (the recipe of Python's signal documentation)."""
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from espsim.dbc.units import KPH_PER_MPS
+from espsim.hil.commands.options import Range, ranged
 
 if TYPE_CHECKING:
     from espsim.plant.vehicle import Vehicle
@@ -32,11 +33,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--speed-kph",
-        type=float,
         action="append",
         dest="speeds",
         metavar="KPH",
-        help="speed to analyse, km/h; repeat for several (default: 65 and 135)",
+        **ranged(
+            Range(1.0, 400.0, "km/h"),
+            "speed to analyse, km/h; repeat for several (default: 65 and 135)",
+        ),
     )
     parser.add_argument(
         "--tires",
@@ -48,12 +51,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write the comparison PNG here")
     parser.add_argument(
         "--delta-rad",
-        type=float,
         default=0.04,
-        help="road-wheel angle of the plots (default: 0.04)",
+        **ranged(Range(-0.5, 0.5, "rad"), "road-wheel angle of the plots (default: 0.04)"),
     )
     parser.add_argument(
-        "--duration", type=float, default=10.0, help="simulated seconds in the plots (default: 10)"
+        "--duration",
+        default=10.0,
+        metavar="S",
+        **ranged(Range(0.1, 60.0, "s"), "simulated seconds in the plots (default: 10)"),
     )
     parser.set_defaults(func=run)
 
@@ -86,9 +91,6 @@ def analysis(vehicle: Vehicle, speeds_kph: list[float]) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     speeds = args.speeds or list(DEFAULT_SPEEDS_KPH)
-    for kph in speeds:
-        if not kph > 0:
-            raise SystemExit(f"espsim analyze: error: --speed-kph must be > 0, got {kph:g}")
     from espsim.plant.vehicle import load_vehicle
 
     vehicle = load_vehicle(args.vehicle)
@@ -127,12 +129,13 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_tires(vehicle: Vehicle, args: argparse.Namespace) -> int:
     """``espsim analyze --tires``: the curves as JSON, or the figures as text."""
+    from espsim.dbc.errors import ParameterError
     from espsim.plant.tire_analysis import tire_analysis
 
     try:
         result = tire_analysis(vehicle)
     except ValueError as exc:
-        raise SystemExit(f"espsim analyze: error: {exc}") from None
+        raise ParameterError("--tires", "", str(exc)) from None
     if args.plot is not None:
         from espsim.hil.report.tire_plots import plot_tires
 

@@ -7,6 +7,10 @@ import dataclasses
 import json
 from typing import Any
 
+from espsim.hil.commands.options import Range, ranged
+
+SPEED_RANGE = Range(0.1, 100.0, "m/s")
+
 DESCRIPTION = (
     "Solve the LQR (scipy.linalg.solve_continuous_are) on the calibration's bicycle model at "
     "the friction limit over its speed table, or at one speed, and print the gains with the "
@@ -22,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME_OR_FILE",
         help="packaged calibration name or TOML file (default: %(default)s)",
     )
-    parser.add_argument("--speed", type=float, metavar="MPS", help="only this speed, m/s")
+    parser.add_argument("--speed", metavar="MPS", **ranged(SPEED_RANGE, "only this speed, m/s"))
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run)
 
@@ -35,8 +39,10 @@ def calibration_report(name: str, speed: float | None = None) -> dict[str, Any]:
     cal = load_calibration(name)
     c = cal.controller
     if speed is not None:
-        if not speed > 0:
-            raise SystemExit(f"espsim calibrate: error: --speed must be > 0 m/s, got {speed:g}")
+        if not SPEED_RANGE.contains(speed):
+            from espsim.dbc.errors import ParameterError
+
+            raise ParameterError("--speed", "", f"{speed!r} is outside {SPEED_RANGE}")
         k = lqr_gain(design_model(cal.vehicle, c), speed, c.q_vy, c.q_r, c.r_mz)
         schedule = [{"speed_mps": speed, "K": [list(k)]}]
     else:

@@ -11,7 +11,8 @@ from pathlib import Path
 from typing import Any
 
 import can
-import can.cli
+
+from espsim.hil.commands.options import NODE_DURATION_RANGE, Range, add_bus_arguments, ranged
 
 DESCRIPTION = (
     "Print traffic candump-style, one line per frame, decoded with the DBC and "
@@ -36,13 +37,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="ID",
-        type=lambda v: int(v, 0),
-        help="only this identifier, e.g. 0x0B0",
+        **ranged(Range(0, 0x1FFFFFFF, integer=True), "only this identifier, e.g. 0x0B0"),
     )
-    parser.add_argument("-n", "--count", type=int, help="stop after N printed frames")
-    parser.add_argument("--duration", type=float, metavar="S", help="live: stop after S s")
+    parser.add_argument(
+        "-n",
+        "--count",
+        metavar="N",
+        **ranged(Range(1, 10**12, integer=True), "stop after N printed frames (0 is refused)"),
+    )
+    parser.add_argument(
+        "--duration", metavar="S", **ranged(NODE_DURATION_RANGE, "live: stop after S s")
+    )
     parser.add_argument("--raw", action="store_true", help="no decoding, just candump -L")
-    can.cli.add_bus_arguments(parser)
+    add_bus_arguments(parser)
     parser.set_defaults(func=run)
 
 
@@ -114,12 +121,11 @@ def run(args: argparse.Namespace) -> int:
         return args.count is None or printed < args.count
 
     if args.file is not None:
-        if not args.file.is_file():
-            raise SystemExit(f"espsim dump: error: {args.file}: no such file")
-        with can.LogReader(str(args.file)) as reader:
-            for msg in reader:
-                if not show(msg):
-                    break
+        from espsim.hil.commands.log_file import read_log
+
+        for msg in read_log(args.file):
+            if not show(msg):
+                break
         return 0
     bus = open_bus(args)
     end = None if args.duration is None else time.monotonic() + args.duration

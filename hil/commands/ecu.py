@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import can.cli
-
 from espsim.hil.commands.options import (
     DEFAULT_CALIBRATION,
+    NODE_DURATION_RANGE,
+    add_bus_arguments,
     add_ecu_argument,
     add_no_esp_argument,
+    ranged,
 )
 from espsim.hil.fmi.options import add_fmu_arguments, ecu_fmu_from_args
 
@@ -45,14 +46,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --sync-on: busy-wait from 0.3 ms before the sync frame is expected until it "
         "comes (default: off; on two cores the spinning competes with the plant and the bus)",
     )
-    parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    parser.add_argument(
+        "--duration", metavar="S", **ranged(NODE_DURATION_RANGE, "stop after S seconds")
+    )
     parser.add_argument(
         "--summary",
         type=Path,
         metavar="FILE",
         help="write cycle times, overruns, DTCs and counts (.json) at the end",
     )
-    can.cli.add_bus_arguments(parser)
+    add_bus_arguments(parser)
     parser.set_defaults(func=run)
 
 

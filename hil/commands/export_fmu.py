@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from espsim.hil.commands.options import DEFAULT_VEHICLE
+from espsim.hil.commands.options import DEFAULT_VEHICLE, MU_RANGE, Range, ranged
 from espsim.hil.fmi import EXTRA
 
 DESCRIPTION = (
@@ -30,13 +30,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--speed",
-        type=float,
         default=80.0,
         metavar="KPH",
-        help="default of the FMU's parameter initial_speed_kph (default: %(default)s)",
+        **ranged(
+            Range(0.0, 300.0, "km/h"),
+            "default of the FMU's parameter initial_speed_kph (default: %(default)s)",
+        ),
     )
     parser.add_argument(
-        "--mu", type=float, help="default of the parameter mu (default: the vehicle's road)"
+        "--mu", **ranged(MU_RANGE, "default of the parameter mu (default: the vehicle's road)")
     )
     parser.add_argument(
         "--engine",

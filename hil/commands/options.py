@@ -7,6 +7,15 @@ Imports nothing heavy: ``espsim --help`` and every subcommand's parser load this
 from __future__ import annotations
 
 import argparse
+import math
+from typing import TypedDict
+
+from espsim.dbc.limits import (
+    MAX_LOCKSTEP_DURATION_S,
+    MAX_NODE_DURATION_S,
+    MAX_REALTIME_DURATION_S,
+    MIN_RUN_DURATION_S,
+)
 
 DEFAULT_SCENARIO = "sine-with-dwell"
 """The scenario of ``espsim run`` and ``espsim plant`` when none is given."""
@@ -18,6 +27,103 @@ DEFAULT_SEED = 0
 """The sensor noise seed when none is given."""
 
 
+class Range:
+    """An argparse ``type``: a finite number in [low, high] (an int with ``integer``; 0 too
+    with ``zero``, which then means "off"); anything else is a usage error naming the range.
+
+    ``str(range)`` is the range as the option's help shows it: ``0.05–3600 s``.
+    """
+
+    def __init__(
+        self,
+        low: float,
+        high: float,
+        unit: str = "",
+        *,
+        integer: bool = False,
+        low_open: bool = False,
+        high_open: bool = False,
+        zero: bool = False,
+    ) -> None:
+        self.low, self.high, self.unit = low, high, unit
+        self.integer, self.low_open, self.high_open, self.zero = integer, low_open, high_open, zero
+        self.__name__ = "integer" if integer else "number"  # argparse names the type by it
+
+    def __call__(self, text: str) -> float:
+        try:
+            value: float = int(text, 0) if self.integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {self._kind}") from None
+        if self.zero and value == 0:
+            return value
+        if not (math.isfinite(value) and self.contains(value)):
+            raise argparse.ArgumentTypeError(f"{text} is outside {self}")
+        return value
+
+    def contains(self, value: float) -> bool:
+        above = value > self.low if self.low_open else value >= self.low
+        below = value < self.high if self.high_open else value <= self.high
+        return above and below
+
+    @property
+    def _kind(self) -> str:
+        return "an integer" if self.integer else "a number"
+
+    def __str__(self) -> str:
+        def number(x: float) -> str:
+            return str(int(x)) if x == int(x) and abs(x) < 1e10 else f"{x:g}"
+
+        unit = f" {self.unit}" if self.unit else ""
+        zero = "0 or " if self.zero else ""
+        if self.low_open or self.high_open:  # an interval: [0, 1), (0, 2)
+            left = "(" if self.low_open else "["
+            right = ")" if self.high_open else "]"
+            return f"{zero}{left}{number(self.low)}, {number(self.high)}{right}{unit}"
+        return f"{zero}{number(self.low)}–{number(self.high)}{unit}"
+
+    def __repr__(self) -> str:
+        return f"Range({self})"
+
+
+class RangedOption(TypedDict):
+    type: Range
+    help: str
+
+
+def ranged(kind: Range, help: str) -> RangedOption:
+    """``type`` and ``help`` of a numeric option: the help ends with the range."""
+    return {"type": kind, "help": f"{help} ({kind})"}
+
+
+SEED_RANGE = Range(0, 2**32 - 1, integer=True)
+"""numpy's seed range."""
+MU_RANGE = Range(0.0, 2.0, low_open=True, high_open=True)
+"""Road friction, as the vehicle files allow it."""
+BITRATE_RANGE = Range(10_000, 1_000_000, "bit/s", integer=True)
+"""Classical CAN's nominal bitrates."""
+DATA_BITRATE_RANGE = Range(10_000, 8_000_000, "bit/s", integer=True)
+"""CAN FD's data-phase bitrates."""
+
+
+LOCKSTEP_DURATION_RANGE = Range(MIN_RUN_DURATION_S, MAX_LOCKSTEP_DURATION_S, "s")
+REALTIME_DURATION_RANGE = Range(MIN_RUN_DURATION_S, MAX_REALTIME_DURATION_S, "s")
+NODE_DURATION_RANGE = Range(MIN_RUN_DURATION_S, MAX_NODE_DURATION_S, "s")
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser, group_title: str | None = None) -> None:
+    """python-can's ``can.cli.add_bus_arguments`` with ranges on its numeric options
+    (--bitrate, --data-bitrate)."""
+    import can.cli
+
+    can.cli.add_bus_arguments(parser, group_title=group_title)
+    for action in parser._actions:
+        if action.dest == "bitrate":
+            action.type, action.help = BITRATE_RANGE, f"{action.help} ({BITRATE_RANGE})"
+        elif action.dest == "data_bitrate":
+            kind = DATA_BITRATE_RANGE
+            action.type, action.help = kind, f"{action.help} ({kind})"
+
+
 def add_scenario_arguments(
     parser: argparse.ArgumentParser,
     *,
@@ -25,6 +131,8 @@ def add_scenario_arguments(
     calibration: bool = True,
     duration: bool = True,
     mu_help: str = "road friction (default: the scenario's, else the vehicle's)",
+    duration_range: Range | None = None,
+    duration_help: str = "simulated seconds (default: the scenario's)",
 ) -> None:
     """Add ``--scenario``, ``--vehicle``, ``--calibration``, ``--mu``, ``--seed`` and
     ``--duration`` (those asked for) to ``parser``, in one "scenario" group.
@@ -34,6 +142,7 @@ def add_scenario_arguments(
     ``duration`` (s; None: the scenario's).
     """
     group = parser.add_argument_group("scenario")
+    duration_range = duration_range or REALTIME_DURATION_RANGE
     if scenario:
         group.add_argument(
             "--scenario",
@@ -54,19 +163,17 @@ def add_scenario_arguments(
             help="ECU calibration, packaged name or TOML file (default: the one named like "
             "the vehicle)",
         )
-    group.add_argument("--mu", type=float, help=mu_help)
+    group.add_argument("--mu", **ranged(MU_RANGE, mu_help))
     group.add_argument(
         "--seed",
-        type=int,
         default=DEFAULT_SEED,
-        help="sensor noise seed (default: %(default)s)",
+        **ranged(SEED_RANGE, "sensor noise seed (default: %(default)s)"),
     )
     if duration:
         group.add_argument(
             "--duration",
-            type=float,
             metavar="S",
-            help="simulated seconds (default: the scenario's)",
+            **ranged(duration_range, duration_help),
         )
 
 

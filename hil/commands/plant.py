@@ -6,9 +6,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-import can.cli
+import can
 
-from espsim.hil.commands.options import add_scenario_arguments
+from espsim.hil.commands.options import add_bus_arguments, add_scenario_arguments
 
 HOLD_LIMIT_S = 60.0
 """s: how long --hold keeps the car on the bus without being stopped."""
@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="busy-wait the last 0.3 ms before each frame is due, so frames leave on time "
         "(default: on; about 12%% of a core)",
     )
-    can.cli.add_bus_arguments(parser)
+    add_bus_arguments(parser)
     parser.set_defaults(func=run)
 
 

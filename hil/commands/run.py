@@ -11,12 +11,14 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from espsim.hil.report.metrics import RunReport
 
-import can.cli
-
+from espsim.dbc.limits import MAX_LOCKSTEP_DURATION_S
 from espsim.hil.commands.options import (
+    Range,
+    add_bus_arguments,
     add_ecu_argument,
     add_no_esp_argument,
     add_scenario_arguments,
+    ranged,
 )
 from espsim.hil.fmi.options import add_fmu_arguments, ecu_fmu_from_args
 
@@ -29,7 +31,11 @@ DESCRIPTION = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``espsim run``."""
-    add_scenario_arguments(parser)
+    add_scenario_arguments(
+        parser,
+        duration_help=f"simulated seconds (default: the scenario's; with --lockstep at most "
+        f"{MAX_LOCKSTEP_DURATION_S:g} s)",
+    )
     add_no_esp_argument(
         parser,
         "ESP switched off: in lockstep the ECU runs in state Off, in real time the plant "
@@ -46,11 +52,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--ecu-wait",
-        type=float,
         default=30.0,
         metavar="S",
-        help="with --ecu external or --ecu-command: how long to wait for the ECU's first "
-        "ESP_BrakeRequest (default: %(default)g s)",
+        **ranged(
+            Range(0.1, 600.0, "s"),
+            "with --ecu external or --ecu-command: how long to wait for the ECU's first "
+            "ESP_BrakeRequest (default: %(default)g s)",
+        ),
     )
     parser.add_argument(
         "--lockstep", action="store_true", help="one process, stepped clock: fast and deterministic"
@@ -78,7 +86,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG report")
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    can.cli.add_bus_arguments(parser, group_title="bus (default: start the built-in bus server)")
+    add_bus_arguments(parser, group_title="bus (default: start the built-in bus server)")
     parser.set_defaults(func=run)
 
 
@@ -96,8 +104,13 @@ def build_config(args: argparse.Namespace) -> Any:
         ecu=args.ecu,
         ecu_fmu=ecu_fmu_from_args(args),
     )
-    if args.duration is not None and not args.duration > 0:
-        raise ParameterError("--duration", "", f"{args.duration!r} must be > 0 s")
+    duration = args.duration if args.duration is not None else setup.scenario.duration_s
+    lockstep = getattr(args, "lockstep", False)
+    if lockstep and duration > MAX_LOCKSTEP_DURATION_S:  # its trace is kept in memory
+        where = "--duration" if args.duration is not None else str(setup.scenario.path)
+        raise ParameterError(
+            where, "", f"{duration:g} s: --lockstep runs at most {MAX_LOCKSTEP_DURATION_S:g} s"
+        )
     out: Path = args.out
     log = args.log if args.log is not None else out / f"{setup.scenario.name}.log"
     return RunConfig(

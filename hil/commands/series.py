@@ -6,7 +6,8 @@ import argparse
 import json
 from typing import TYPE_CHECKING
 
-from espsim.hil.commands.options import add_ecu_argument, add_scenario_arguments
+from espsim.dbc.limits import MAX_SERIES_A, MIN_SERIES_A
+from espsim.hil.commands.options import Range, add_ecu_argument, add_scenario_arguments, ranged
 
 if TYPE_CHECKING:
     from espsim.hil.scenarios.series import SeriesReport, SeriesRun
@@ -25,7 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser, scenario=False, duration=False, mu_help="road friction (default: the vehicle's)"
     )
     parser.add_argument(
-        "--max-a", type=float, metavar="K", help="stop at K x A instead of the FMVSS limit"
+        "--max-a",
+        metavar="K",
+        **ranged(
+            Range(MIN_SERIES_A, MAX_SERIES_A, "x A"),
+            "stop at K x A instead of the FMVSS limit (the series starts at 1.5 A)",
+        ),
     )
     add_ecu_argument(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")

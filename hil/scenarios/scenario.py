@@ -17,13 +17,13 @@ from typing import Any
 import numpy as np
 
 from espsim.dbc.errors import ParameterError
+from espsim.dbc.limits import MAX_REALTIME_DURATION_S, MIN_RUN_DURATION_S
 from espsim.dbc.paramfile import (
     above_below,
     between,
     build,
     packaged,
     param,
-    positive,
     read_toml,
     resolve,
 )
@@ -70,7 +70,9 @@ class _Header:
     description: str = param()
     maneuver: str = param()
     initial_speed_kph: float = param(between(0.0, 300.0), "km/h", "0: from standstill")
-    duration_s: float = param(positive, "s")
+    duration_s: float = param(
+        between(MIN_RUN_DURATION_S, MAX_REALTIME_DURATION_S), "s", "how long the run lasts"
+    )
     mu: float | None = param(above_below(0.0, 2.0), "-", "road friction", default=None)
     grade_pct: float = param(
         between(-50.0, 50.0), "%", "road grade along the start heading (+: uphill)", default=0.0

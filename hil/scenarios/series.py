@@ -7,6 +7,8 @@ import dataclasses
 import sys
 from typing import TYPE_CHECKING, TypedDict
 
+from espsim.dbc.errors import ParameterError
+from espsim.dbc.limits import MAX_SERIES_A, MIN_SERIES_A
 from espsim.ecu.calibration import Calibration
 from espsim.hil.loop.rig import DEFAULT_ECU
 from espsim.hil.loop.run import RunConfig, run_lockstep
@@ -84,6 +86,10 @@ def run_series(
     factory, :mod:`espsim.ecu.plugins`)."""
     from tqdm import tqdm
 
+    if max_a is not None and not MIN_SERIES_A <= max_a <= MAX_SERIES_A:  # none, or too many
+        raise ParameterError(
+            "max_a", "", f"{max_a!r} is outside {MIN_SERIES_A:g}–{MAX_SERIES_A:g} (× A)"
+        )
     base = load_scenario("sine-with-dwell")
     a_ref = reference_amplitude(vehicle)
     steps = amplitudes(a_ref, max_a)

@@ -311,8 +311,9 @@ def test_analyze_tires_json(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
         assert kappas[0] == 0.0 and kappas[-1] == 1.0 and kappas == sorted(kappas)
         assert angles[0] == 0.0 and angles[-1] == 30.0 and angles == sorted(angles)
         assert max(f for _, f in entry["lateral"]) > 0.8 * 0.9 * load
-    with pytest.raises(SystemExit, match="has no tire file"):
-        main(["analyze", "--vehicle", _bilinear(tmp_path), "--tires"])
+    capsys.readouterr()
+    assert main(["analyze", "--vehicle", _bilinear(tmp_path), "--tires"]) == 1
+    assert "has no tire file" in capsys.readouterr().err
 
 
 def _bilinear(tmp_path: Path) -> str:

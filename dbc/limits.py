@@ -1,0 +1,41 @@
+"""The limits that keep every run's memory and time bounded, in one place.
+
+The command-line options (``hil/commands/options.py`` :class:`Range`) and the parameter-file
+checks (``dbc/paramfile.py``) read them; the README's "Errors, exits and limits" table lists
+them. Each is a ceiling on what a user can ask for, not a typical value.
+"""
+
+from __future__ import annotations
+
+MAX_PARAMETER_FILE_BYTES = 1 << 20
+"""bytes: a parameter file (TOML) larger than 1 MiB is refused before it is read (the
+packaged ones are under 10 kB; ``/dev/zero`` or a log given by mistake would never end)."""
+
+MAX_PARAMETER_MAGNITUDE = 1e8
+"""A number in a parameter file whose magnitude exceeds this is refused whatever its key (the
+largest packaged value is a cornering stiffness of 1.8e5 N/rad); keys with a physical bound
+check tighter ranges of their own."""
+
+MAX_LOCKSTEP_DURATION_S = 600.0
+"""s of simulated time of one lockstep run (``espsim run --lockstep``, a scenario's
+``duration_s``, ``espsim series``): the trace is kept in memory (≈ 0.3 MB per simulated s)."""
+
+MAX_REALTIME_DURATION_S = 3600.0
+"""s of one real-time run (``espsim run``, ``espsim plant``): an hour of wall-clock time, the
+truth trace and the bus log of it."""
+
+MAX_NODE_DURATION_S = 86400.0
+"""s of ``espsim ecu --duration`` and ``espsim dump --duration``: a day."""
+
+MIN_RUN_DURATION_S = 0.05
+"""s: the shortest run, five ECU cycles (shorter runs have no cycle to report)."""
+
+MAX_SCHEDULE_POINTS = 1000
+"""Speeds of the ECU's LQR gain table at most (one Riccati solution each, ≈ 0.4 ms; the
+packaged calibrations use 66)."""
+
+MIN_SERIES_A = 1.5
+MAX_SERIES_A = 20.0
+"""``espsim series --max-a``: the series starts at 1.5 A and steps by 0.5 A, so 20 A is at
+most 38 amplitudes × 2 directions × ESP off and on = 152 lockstep runs (FMVSS 126 stops at
+6.5 A or 270°, whichever is greater)."""
