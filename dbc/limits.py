@@ -39,3 +39,25 @@ MAX_SERIES_A = 20.0
 """``espsim series --max-a``: the series starts at 1.5 A and steps by 0.5 A, so 20 A is at
 most 38 amplitudes × 2 directions × ESP off and on = 152 lockstep runs (FMVSS 126 stops at
 6.5 A or 270°, whichever is greater)."""
+
+MASS_RANGE_KG = (100.0, 50000.0)
+"""kg: a vehicle's (and an ECU calibration's nominal) mass, from a light quadricycle to a
+loaded heavy truck."""
+
+CG_HEIGHT_RANGE_M = (0.0, 3.0)
+"""m: the CG above the ground; besides, it must stay below the track width (static stability
+factor t/2h above 0.5: a car with a higher CG tips over at under 0.5 g)."""
+
+SCHEDULE_SPEED_RANGE_MPS = (0.1, 100.0)
+"""m/s: the speeds of the ECU's LQR gain table (100 m/s = 360 km/h)."""
+
+
+def cg_height_problem(cg_height_m: float, track_width_m: float) -> str | None:
+    """Why a CG height is impossible beside its track width (see :data:`CG_HEIGHT_RANGE_M`),
+    or None."""
+    if cg_height_m < track_width_m:
+        return None
+    return (
+        f"{cg_height_m!r} m is not below the track width ({track_width_m!r} m): the car would "
+        f"tip over at {track_width_m / (2 * cg_height_m):.2f} g; a car's CG is under half of it"
+    )

@@ -229,12 +229,10 @@ def _value(hint: Any, raw: Any, file: str, key: str, check: Check | None) -> Any
         value = float(raw)
         if not math.isfinite(value):
             raise ParameterError(file, key, f"{raw!r} is not finite")
-        _within_magnitude(value, file, key)
     elif hint is int:
         if isinstance(raw, bool) or not isinstance(raw, int):
             raise ParameterError(file, key, f"{raw!r} is not an integer")
         value = raw
-        _within_magnitude(value, file, key)
     elif hint is str:
         if not isinstance(raw, str):
             raise ParameterError(file, key, f"{raw!r} is not a string")
@@ -249,6 +247,8 @@ def _value(hint: Any, raw: Any, file: str, key: str, check: Check | None) -> Any
         problem = check(value)
         if problem:
             raise ParameterError(file, key, f"{value!r} {problem}")
+    if hint in (float, int):  # the key's own range first: it says more
+        _within_magnitude(value, file, key)
     return value
 
 

@@ -11,6 +11,13 @@ from pathlib import Path
 from typing import Literal
 
 from espsim.dbc.errors import ParameterError
+from espsim.dbc.limits import (
+    CG_HEIGHT_RANGE_M,
+    MASS_RANGE_KG,
+    MAX_SCHEDULE_POINTS,
+    SCHEDULE_SPEED_RANGE_MPS,
+    cg_height_problem,
+)
 from espsim.dbc.paramfile import (
     above_below,
     between,
@@ -33,12 +40,12 @@ EstimatorKind = Literal["kf", "kf-filterpy", "ukf"]
 
 @dataclass(frozen=True)
 class NominalVehicle:
-    mass_kg: float = param(positive, "kg")
+    mass_kg: float = param(between(*MASS_RANGE_KG), "kg")
     yaw_inertia_kgm2: float = param(positive, "kg·m²")
     cg_to_front_axle_m: float = param(positive, "m")
     cg_to_rear_axle_m: float = param(positive, "m")
     track_width_m: float = param(positive, "m")
-    cg_height_m: float = param(non_negative, "m")
+    cg_height_m: float = param(between(*CG_HEIGHT_RANGE_M), "m", "below the track width too")
     steering_ratio: float = param(positive, "-")
     wheel_radius_m: float = param(positive, "m")
     front_axle_cornering_stiffness_n_per_rad: float = param(positive, "N/rad")
@@ -102,12 +109,14 @@ class Controller:
         "LQR design model: rear-axle stiffness on top of cornering_stiffness_scale, near 0 for "
         "the rear at its friction limit (the unstable car the feedback must hold)",
     )
-    q_vy: float = param(non_negative, "-", "LQR state weight on vy error")
-    q_r: float = param(positive, "-", "LQR state weight on r error")
-    r_mz: float = param(positive, "-", "LQR input weight on Mz")
-    schedule_min_speed_mps: float = param(positive, "m/s")
-    schedule_max_speed_mps: float = param(positive, "m/s")
-    schedule_step_mps: float = param(positive, "m/s")
+    q_vy: float = param(between(0.0, 1e6), "-", "LQR state weight on vy error")
+    q_r: float = param(between(1e-6, 1e6), "-", "LQR state weight on r error")
+    r_mz: float = param(between(1e-12, 1.0), "-", "LQR input weight on Mz")
+    schedule_min_speed_mps: float = param(between(*SCHEDULE_SPEED_RANGE_MPS), "m/s")
+    schedule_max_speed_mps: float = param(between(*SCHEDULE_SPEED_RANGE_MPS), "m/s")
+    schedule_step_mps: float = param(
+        positive, "m/s", f"the table has at most {MAX_SCHEDULE_POINTS} speeds"
+    )
     feedforward_gain: float = param(between(0.0, 1.0), "-", "share of the model feedforward")
     max_yaw_moment_nm: float = param(positive, "N·m")
     min_speed_kph: float = param(non_negative, "km/h", "no intervention below")
@@ -384,6 +393,26 @@ def load_calibration(name_or_path: str | Path) -> Calibration:
             "controller.schedule_max_speed_mps",
             f"{c.schedule_max_speed_mps!r} must exceed schedule_min_speed_mps",
         )
+    span = c.schedule_max_speed_mps - c.schedule_min_speed_mps
+    points = span / c.schedule_step_mps + 1
+    if points > MAX_SCHEDULE_POINTS:
+        raise ParameterError(
+            str(path),
+            "controller.schedule_step_mps",
+            f"{c.schedule_step_mps!r} gives {points:.0f} table speeds, more than "
+            f"{MAX_SCHEDULE_POINTS}; take a step of at least "
+            f"{span / (MAX_SCHEDULE_POINTS - 1):.3g} m/s",
+        )
+    r = parsed.reference
+    if r.mu > r.mu_max:
+        raise ParameterError(
+            str(path), "reference.mu", f"{r.mu!r} (the floor) must not exceed mu_max ({r.mu_max!r})"
+        )
+    v = parsed.vehicle
+    problem = cg_height_problem(v.cg_height_m, v.track_width_m)
+    if problem:
+        raise ParameterError(str(path), "vehicle.cg_height_m", problem)
+    check_gain_schedule(parsed, str(path))
     if c.exit_yaw_rate_error_deg_s > c.entry_yaw_rate_error_deg_s:
         raise ParameterError(
             str(path),
@@ -391,3 +420,14 @@ def load_calibration(name_or_path: str | Path) -> Calibration:
             f"{c.exit_yaw_rate_error_deg_s!r} must not exceed entry_yaw_rate_error_deg_s",
         )
     return parsed
+
+
+def check_gain_schedule(calibration: Calibration, file: str) -> None:
+    """Solve the LQR gain table now (it is remembered for the ECU), so weights that give no
+    finite, stabilising gain are blamed on the file and its keys, not found at the first run."""
+    from espsim.ecu.gains import GainDesignError, GainSchedule
+
+    try:
+        GainSchedule.build(calibration.vehicle, calibration.controller)
+    except GainDesignError as exc:
+        raise ParameterError(file, "controller.q_vy, q_r, r_mz", str(exc)) from None

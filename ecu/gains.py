@@ -20,13 +20,20 @@ from __future__ import annotations
 import bisect
 import dataclasses
 import functools
+import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_continuous_are
+from scipy.linalg import LinAlgWarning, solve_continuous_are
 
+from espsim.dbc.errors import EspsimError
 from espsim.ecu.calibration import Controller, NominalVehicle
 from espsim.ecu.model import Bicycle
+
+
+class GainDesignError(EspsimError, ValueError):
+    """The LQR weights give no finite, stabilising gain at some speed."""
 
 
 def lqr_gain(
@@ -36,9 +43,22 @@ def lqr_gain(
     a, _, b_mz = model.matrices(vx)
     a_m = np.array(a)
     b_m = np.array([[b_mz[0]], [b_mz[1]]])
-    p = solve_continuous_are(a_m, b_m, np.diag([q_vy, q_r]), np.array([[r_mz]]))
+    where = f"LQR at {vx:g} m/s with q_vy {q_vy:g}, q_r {q_r:g}, r_mz {r_mz:g}"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", LinAlgWarning)  # ill-conditioned: no trusted P
+            warnings.simplefilter("error", RuntimeWarning)  # overflow inside the solver
+            p = solve_continuous_are(a_m, b_m, np.diag([q_vy, q_r]), np.array([[r_mz]]))
+    except (np.linalg.LinAlgError, ValueError, LinAlgWarning, RuntimeWarning) as exc:
+        raise GainDesignError(f"{where}: no Riccati solution ({exc}); scale the weights") from None
     k = (b_m.T @ p) / r_mz
-    return float(k[0, 0]), float(k[0, 1])
+    k0, k1 = float(k[0, 0]), float(k[0, 1])
+    poles = np.linalg.eigvals(a_m - b_m @ k) if math.isfinite(k0) and math.isfinite(k1) else None
+    if poles is None or not all(math.isfinite(z.real) and z.real < 0.0 for z in poles):
+        raise GainDesignError(
+            f"{where}: K = [{k0:g}, {k1:g}] does not stabilise the design model; scale the weights"
+        )
+    return k0, k1
 
 
 def design_model(vehicle: NominalVehicle, controller: Controller) -> Bicycle:

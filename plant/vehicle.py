@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Literal
 
 from espsim.dbc.errors import ParameterError
+from espsim.dbc.limits import CG_HEIGHT_RANGE_M, MASS_RANGE_KG, cg_height_problem
 from espsim.dbc.paramfile import (
     FILE_KEY,
     above_below,
@@ -21,6 +22,7 @@ from espsim.dbc.paramfile import (
     read_toml,
     resolve,
 )
+from espsim.dbc.units import GRAVITY
 from espsim.plant.tires import MagicFormula, TirError
 
 """m/s²."""
@@ -42,12 +44,14 @@ VEHICLE_DIR = Path(__file__).resolve().parent / "vehicles"
 class Body:
     description: str = param(doc="what this vehicle is")
     source: str = param(doc="where the numbers come from")
-    mass_kg: float = param(positive, "kg", "total mass m")
+    mass_kg: float = param(between(*MASS_RANGE_KG), "kg", "total mass m")
     yaw_inertia_kgm2: float = param(positive, "kg·m²", "yaw moment of inertia Iz")
     cg_to_front_axle_m: float = param(positive, "m", "a, CG to front axle")
     cg_to_rear_axle_m: float = param(positive, "m", "b, CG to rear axle")
     track_width_m: float = param(positive, "m", "t_w, the same front and rear")
-    cg_height_m: float = param(non_negative, "m", "h, CG above ground (load transfer)")
+    cg_height_m: float = param(
+        between(*CG_HEIGHT_RANGE_M), "m", "h, CG above ground (load transfer); below the track"
+    )
     steering_ratio: float = param(positive, "-", "steering-wheel angle / road-wheel angle")
     wheel_radius_m: float = param(positive, "m", "rolling radius R")
     wheel_inertia_kgm2: float = param(positive, "kg·m²", "spin inertia of one wheel")
@@ -265,7 +269,35 @@ def load_vehicle(name_or_path: str | Path) -> Vehicle:
     data = read_toml(path)
     vehicle = build(Vehicle, data, str(path), given={"name": path.stem, "tire_model": None})
     _check_drivetrain(vehicle.drivetrain, str(path))
-    return dataclasses.replace(vehicle, tire_model=_tire_model(vehicle.tires, path))
+    problem = cg_height_problem(vehicle.body.cg_height_m, vehicle.body.track_width_m)
+    if problem:
+        raise ParameterError(str(path), "vehicle.cg_height_m", problem)
+    tire_model = _tire_model(vehicle.tires, path)
+    if tire_model is not None:
+        _check_tire_load(vehicle, tire_model, str(path))
+    return dataclasses.replace(vehicle, tire_model=tire_model)
+
+
+TIRE_LOAD_FACTOR = 4.0
+"""A wheel's static load may be at most this many times its tire's nominal load (FNOMIN ×
+LFZO): far beyond it the fitted Magic Formula has no meaning (and overflows)."""
+
+
+def _check_tire_load(vehicle: Vehicle, tire: MagicFormula, file: str) -> None:
+    """The heavier axle's static wheel load against the tire's nominal load: a mass the tire
+    file cannot carry is blamed on the mass."""
+    b = vehicle.body
+    share = max(b.cg_to_front_axle_m, b.cg_to_rear_axle_m) / vehicle.wheelbase_m
+    load = b.mass_kg * GRAVITY * share / 2.0
+    nominal = tire.fz_nominal_n * tire.scaling.lfzo
+    if load > TIRE_LOAD_FACTOR * nominal:
+        raise ParameterError(
+            file,
+            "vehicle.mass_kg",
+            f"{b.mass_kg!r} kg puts {load:.0f} N on a wheel, more than {TIRE_LOAD_FACTOR:g} × "
+            f"the {nominal:.0f} N nominal load of {vehicle.tires.tir_file}; use a tire file "
+            "made for this mass",
+        )
 
 
 def _check_drivetrain(d: Drivetrain, file: str) -> None:

@@ -93,7 +93,9 @@ def test_calibration_errors_name_file_key_value(tmp_path: Path) -> None:
     text = (CALIBRATION_DIR / "article.toml").read_text()
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace("r_mz = 3e-6", "r_mz = -3e-6"))
-    with pytest.raises(ParameterError, match=r"bad\.toml: controller\.r_mz: -3e-06 must be > 0"):
+    with pytest.raises(
+        ParameterError, match=r"bad\.toml: controller\.r_mz: -3e-06 must be in \[1e-12, 1\]"
+    ):
         load_calibration(bad)
     bad.write_text(text.replace('kind = "kf"', 'kind = "particle"'))
     with pytest.raises(ParameterError, match=r"estimator\.kind: 'particle' is not one of"):

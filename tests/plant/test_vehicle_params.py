@@ -46,8 +46,8 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
 @pytest.mark.parametrize(
     ("old", "new", "key", "fragment"),
     [
-        ("mass_kg = 1780.0", "mass_kg = 0.0", "vehicle.mass_kg", "0.0 must be > 0"),
-        ("mass_kg = 1780.0", "mass_kg = -5", "vehicle.mass_kg", "-5.0 must be > 0"),
+        ("mass_kg = 1780.0", "mass_kg = 0.0", "vehicle.mass_kg", "0.0 must be in [100, 50000]"),
+        ("mass_kg = 1780.0", "mass_kg = -5", "vehicle.mass_kg", "-5.0 must be in [100, 50000]"),
         (
             "cg_to_front_axle_m = 1.32",
             "cg_to_front_axle_m = -1.32",
