@@ -18,7 +18,7 @@ from cantools.database.errors import DecodeError
 
 from espsim.dbc.e2e import COUNTER_BYTE, COUNTER_MASK, CounterCheck
 from espsim.dbc.errors import UnknownMessageError
-from espsim.dbc.spec import MessageSpec, Network
+from espsim.dbc.spec import EXTENDED_FLAG, MessageSpec, Network, frame_key
 
 
 class MessageStatus(enum.Enum):
@@ -121,7 +121,7 @@ class Receiver:
         for spec in network.messages:
             state = MessageState(spec, overrides.get(spec.name, spec.default_timeout_s))
             self._states[spec.name] = state
-            self._by_id[spec.frame_id] = state
+            self._by_id[frame_key(spec.frame_id, spec.is_extended)] = state
         self.unknown_frames: dict[int, int] = {}
         """Frames with an identifier the network does not define (or an extended ID), by ID."""
         self.error_frames = 0
@@ -160,7 +160,10 @@ class Receiver:
         if msg.is_remote_frame:
             self.remote_frames += 1
             return None
-        state = None if msg.is_extended_id else self._by_id.get(msg.arbitration_id)
+        key = msg.arbitration_id
+        if msg.is_extended_id:
+            key |= EXTENDED_FLAG
+        state = self._by_id.get(key)
         if state is None:
             key = msg.arbitration_id
             self.unknown_frames[key] = self.unknown_frames.get(key, 0) + 1

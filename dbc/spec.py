@@ -16,6 +16,21 @@ E2E_PROFILE_ATTRIBUTE = "E2E_Profile"
 E2E_DATA_IDS_ATTRIBUTE = "E2E_DataIDList"
 TIMEOUT_CYCLES = 3
 """Default receive timeout, in cycle times."""
+EXTENDED_FLAG = 0x80000000
+"""Added to a 29-bit identifier where standard and extended IDs share one key (as Linux's
+CAN_EFF_FLAG): 0x200 and extended 0x200 are different frames."""
+MAX_EXTENDED_ID = 0x1FFFFFFF
+MAX_STANDARD_ID = 0x7FF
+
+
+def frame_key(frame_id: int, extended: bool) -> int:
+    """One key for a standard (11-bit) or extended (29-bit, CAN 2.0B) identifier."""
+    return frame_id | EXTENDED_FLAG if extended else frame_id
+
+
+def id_text(frame_id: int, extended: bool) -> str:
+    """``0x0B0`` for a standard identifier, ``0x18FEF100`` for an extended one."""
+    return f"0x{frame_id:08X}" if extended else f"0x{frame_id:03X}"
 
 
 def raw_bounds(length: int, is_signed: bool) -> tuple[int, int]:
@@ -90,6 +105,8 @@ class MessageSpec:
     signals: tuple[SignalSpec, ...]
     """Payload signals, without the E2E counter and CRC."""
     cantools_message: Message = field(repr=False)
+    is_extended: bool = False
+    """A 29-bit (CAN 2.0B extended) identifier."""
     payload_names: frozenset[str] = field(init=False)
     range_checks: tuple[tuple[str, float, float, frozenset[float]], ...] = field(
         init=False, repr=False
@@ -157,16 +174,20 @@ class Network:
     def __init__(self, database: Database) -> None:
         self.database = database
         specs = [_message_spec(database, m) for m in database.messages]
-        self.messages: tuple[MessageSpec, ...] = tuple(sorted(specs, key=lambda s: s.frame_id))
+        self.messages: tuple[MessageSpec, ...] = tuple(
+            sorted(specs, key=lambda s: (s.is_extended, s.frame_id))
+        )
         self._by_name = {s.name: s for s in self.messages}
         self._by_id: dict[int, MessageSpec] = {}
         for spec in self.messages:
-            if spec.frame_id in self._by_id:
-                other = self._by_id[spec.frame_id].name
+            key = frame_key(spec.frame_id, spec.is_extended)
+            if key in self._by_id:
+                other = self._by_id[key].name
                 raise NetworkDefinitionError(
-                    f"messages {other} and {spec.name} share frame ID 0x{spec.frame_id:03X}"
+                    f"messages {other} and {spec.name} share frame ID "
+                    f"{id_text(spec.frame_id, spec.is_extended)}"
                 )
-            self._by_id[spec.frame_id] = spec
+            self._by_id[key] = spec
 
     @property
     def bitrate(self) -> int | None:
@@ -185,9 +206,10 @@ class Network:
                 f"unknown message {name!r}; the network has {', '.join(self._by_name)}"
             ) from None
 
-    def by_frame_id(self, frame_id: int) -> MessageSpec | None:
-        """The message with 11-bit identifier ``frame_id``, or None."""
-        return self._by_id.get(frame_id)
+    def by_frame_id(self, frame_id: int, extended: bool = False) -> MessageSpec | None:
+        """The message with identifier ``frame_id`` (11-bit; 29-bit with ``extended``), or
+        None."""
+        return self._by_id.get(frame_key(frame_id, extended))
 
     def __iter__(self):  # type: ignore[no-untyped-def]
         return iter(self.messages)
@@ -197,8 +219,10 @@ class Network:
 
 
 def _message_spec(db: Database, msg: Message) -> MessageSpec:
-    if msg.is_extended_frame or msg.frame_id > 0x7FF:
-        raise NetworkDefinitionError(f"{msg.name}: 0x{msg.frame_id:X} is not an 11-bit identifier")
+    extended = bool(msg.is_extended_frame)
+    if msg.frame_id > (MAX_EXTENDED_ID if extended else MAX_STANDARD_ID):
+        kind = "a 29-bit" if extended else "an 11-bit (and not marked extended)"
+        raise NetworkDefinitionError(f"{msg.name}: 0x{msg.frame_id:X} is not {kind} identifier")
     profile = _attribute(db, msg, E2E_PROFILE_ATTRIBUTE, "None")
     e2e: Profile2 | None = None
     counter = crc = None
@@ -222,6 +246,7 @@ def _message_spec(db: Database, msg: Message) -> MessageSpec:
         crc_signal=crc,
         signals=signals,
         cantools_message=msg,
+        is_extended=extended,
     )
 
 

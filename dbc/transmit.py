@@ -94,7 +94,7 @@ class Transmitter:
         return can.Message(
             arbitration_id=spec.frame_id,
             data=payload,
-            is_extended_id=False,
+            is_extended_id=spec.is_extended,
             timestamp=timestamp,
         )
 
@@ -153,7 +153,10 @@ class Transmitter:
         if spec.e2e is not None:
             payload[0] = spec.e2e.crc(payload) if crc is None else crc & 0xFF
         return can.Message(
-            arbitration_id=spec.frame_id, data=payload, is_extended_id=False, timestamp=timestamp
+            arbitration_id=spec.frame_id,
+            data=payload,
+            is_extended_id=spec.is_extended,
+            timestamp=timestamp,
         )
 
 

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from espsim.dbc.spec import MessageSpec, Network
+from espsim.dbc.spec import MessageSpec, Network, id_text
 
 DESCRIPTION = (
     "Print the message table of the espsim network (dbc/esp.dbc): ID, name, "
@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     if args.signals:
         for spec in network.messages:
             print()
-            print(f"{spec.name} (0x{spec.frame_id:03X}): {spec.comment}")
+            print(f"{spec.name} ({id_text(spec.frame_id, spec.is_extended)}): {spec.comment}")
             print(format_table(signal_rows(spec)))
     return 0
 
@@ -57,7 +57,7 @@ def message_rows(messages: Sequence[MessageSpec]) -> list[list[str]]:
         cycle = f"{spec.cycle_time_s * 1000:g}" if spec.cycle_time_s else "-"
         rows.append(
             [
-                f"0x{spec.frame_id:03X}",
+                id_text(spec.frame_id, spec.is_extended),
                 spec.name,
                 ",".join(spec.senders),
                 ",".join(spec.receivers),
@@ -147,7 +147,8 @@ def describe(network: Network, path: Path, signals: bool = False) -> dict[str, A
     for spec in network.messages:
         entry: dict[str, Any] = {
             "id": spec.frame_id,
-            "id_hex": f"0x{spec.frame_id:03X}",
+            "id_hex": id_text(spec.frame_id, spec.is_extended),
+            "extended": spec.is_extended,
             "name": spec.name,
             "senders": list(spec.senders),
             "receivers": list(spec.receivers),

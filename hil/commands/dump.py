@@ -62,7 +62,7 @@ def format_frame(msg: can.Message, codec: Any, rx: Any, raw: bool = False) -> st
     if raw:
         return head
     status = rx.receive(msg, msg.timestamp)
-    spec = None if msg.is_extended_id else codec.network.by_frame_id(msg.arbitration_id)
+    spec = codec.network.by_frame_id(msg.arbitration_id, msg.is_extended_id)
     if spec is None:
         return f"{head} :: unknown id"
     try:

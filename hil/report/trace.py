@@ -48,7 +48,7 @@ class Trace:
             msg, now = pending.popleft()
             status = rx.receive(msg, now)
             if status is not None and status.usable:
-                spec = by_id(msg.arbitration_id)
+                spec = by_id(msg.arbitration_id, msg.is_extended_id)
                 assert spec is not None
                 times.setdefault(spec.name, []).append(now)
                 values.setdefault(spec.name, []).append(rx[spec.name].values)

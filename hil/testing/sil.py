@@ -18,6 +18,8 @@ import can
 import numpy as np
 
 from espsim.dbc import Codec
+from espsim.dbc.errors import ParameterError
+from espsim.dbc.limits import MAX_REALTIME_DURATION_S
 from espsim.ecu.calibration import Calibration
 from espsim.ecu.diagnostics import DtcMemory
 from espsim.ecu.esp import EspState
@@ -194,13 +196,18 @@ class Sil:
         return self.rig.now
 
     def run(self, seconds: float) -> float:
-        """Advance by ``seconds`` (starting the rig first if need be); returns the new time."""
+        """Advance by ``seconds`` (starting the rig first if need be); returns the new time.
+        ``seconds`` must be finite, > 0 and at most an hour (a ParameterError otherwise)."""
+        check_span("run", "seconds", seconds)
         return self.rig.run(seconds)
 
     def run_until(
         self, condition: Callable[[], bool], within: float, step: float | None = None
     ) -> bool:
         """Advance until ``condition()`` or ``within`` seconds; True when it held."""
+        check_span("run_until", "within", within)
+        if step is not None:
+            check_span("run_until", "step", step)
         return self.rig.run_until(condition, within, step)
 
     # -- recorded signals ----------------------------------------------------------------
@@ -339,3 +346,14 @@ class Sil:
         else:
             text += "; no frame in the window"
         return text
+
+
+def check_span(method: str, name: str, seconds: float) -> None:
+    """A time span given to the SIL: finite, > 0 s, at most
+    :data:`~dbc.limits.MAX_REALTIME_DURATION_S`."""
+    if not (isinstance(seconds, (int, float)) and 0.0 < seconds <= MAX_REALTIME_DURATION_S):
+        raise ParameterError(
+            f"Sil.{method}",
+            name,
+            f"{seconds!r} must be a time in (0, {MAX_REALTIME_DURATION_S:g}] s",
+        )

@@ -13,6 +13,7 @@ import re
 from pathlib import Path
 
 from espsim.dbc.errors import ParameterError
+from espsim.dbc.limits import MAX_PARAMETER_FILE_BYTES
 
 Value = float | str
 Sections = dict[str, dict[str, Value]]
@@ -81,6 +82,10 @@ def read_tir(path: str | Path) -> Sections:
     """:func:`parse_tir` of a file; a missing or unreadable file names itself."""
     path = Path(path)
     try:
+        if not path.is_file():  # a directory, a device or a pipe would never end or fail late
+            raise TirError(str(path), "", "not a regular file; give a .tir file")
+        if path.stat().st_size > MAX_PARAMETER_FILE_BYTES:
+            raise TirError(str(path), "", f"larger than {MAX_PARAMETER_FILE_BYTES} bytes")
         text = path.read_text(encoding="latin-1")  # tire tools write Latin-1 comments
     except OSError as exc:
         raise TirError(str(path), "", f"cannot read: {exc.strerror or exc}") from None
