@@ -18,7 +18,8 @@ check tighter ranges of their own."""
 
 MAX_LOCKSTEP_DURATION_S = 600.0
 """s of simulated time of one lockstep run (``espsim run --lockstep``, a scenario's
-``duration_s``, ``espsim series``): the trace is kept in memory (≈ 0.3 MB per simulated s)."""
+``duration_s``, ``espsim series``): the trace is kept in memory (measured peak RSS: 74 MB
+for 5 s, 96 MB for 60 s, so ≈ 0.4 MB per simulated s, ≈ 0.3 GB at 600 s)."""
 
 MAX_REALTIME_DURATION_S = 3600.0
 """s of one real-time run (``espsim run``, ``espsim plant``): an hour of wall-clock time, the

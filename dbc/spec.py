@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import cast
+from typing import Final, cast
 
 from cantools.database.can import Database, Message, Signal
 
@@ -16,11 +16,11 @@ E2E_PROFILE_ATTRIBUTE = "E2E_Profile"
 E2E_DATA_IDS_ATTRIBUTE = "E2E_DataIDList"
 TIMEOUT_CYCLES = 3
 """Default receive timeout, in cycle times."""
-EXTENDED_FLAG = 0x80000000
+EXTENDED_FLAG: Final = 0x80000000
 """Added to a 29-bit identifier where standard and extended IDs share one key (as Linux's
 CAN_EFF_FLAG): 0x200 and extended 0x200 are different frames."""
-MAX_EXTENDED_ID = 0x1FFFFFFF
-MAX_STANDARD_ID = 0x7FF
+MAX_EXTENDED_ID: Final = 0x1FFFFFFF
+MAX_STANDARD_ID: Final = 0x7FF
 
 
 def frame_key(frame_id: int, extended: bool) -> int:

@@ -37,7 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="ID",
-        **ranged(Range(0, 0x1FFFFFFF, integer=True), "only this identifier, e.g. 0x0B0"),
+        **ranged(
+            Range(0, 0x1FFFFFFF, integer=True, text="0–0x1FFFFFFF"),
+            "only this identifier, e.g. 0x0B0",
+        ),
     )
     parser.add_argument(
         "-n",

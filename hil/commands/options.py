@@ -44,9 +44,12 @@ class Range:
         low_open: bool = False,
         high_open: bool = False,
         zero: bool = False,
+        text: str | None = None,
     ) -> None:
         self.low, self.high, self.unit = low, high, unit
         self.integer, self.low_open, self.high_open, self.zero = integer, low_open, high_open, zero
+        self.text = text
+        """How the help shows the range, where numbers would not say it well (hex IDs)."""
         self.__name__ = "integer" if integer else "number"  # argparse names the type by it
 
     def __call__(self, text: str) -> float:
@@ -73,6 +76,8 @@ class Range:
         def number(x: float) -> str:
             return str(int(x)) if x == int(x) and abs(x) < 1e10 else f"{x:g}"
 
+        if self.text is not None:
+            return self.text
         unit = f" {self.unit}" if self.unit else ""
         zero = "0 or " if self.zero else ""
         if self.low_open or self.high_open:  # an interval: [0, 1), (0, 2)

@@ -197,7 +197,7 @@ class Sil:
 
     def run(self, seconds: float) -> float:
         """Advance by ``seconds`` (starting the rig first if need be); returns the new time.
-        ``seconds`` must be finite, > 0 and at most an hour (a ParameterError otherwise)."""
+        ``seconds`` must be finite, >= 0 and at most an hour (a ParameterError otherwise)."""
         check_span("run", "seconds", seconds)
         return self.rig.run(seconds)
 
@@ -349,11 +349,11 @@ class Sil:
 
 
 def check_span(method: str, name: str, seconds: float) -> None:
-    """A time span given to the SIL: finite, > 0 s, at most
+    """A time span given to the SIL: finite, >= 0 s (0: now), at most
     :data:`~dbc.limits.MAX_REALTIME_DURATION_S`."""
-    if not (isinstance(seconds, (int, float)) and 0.0 < seconds <= MAX_REALTIME_DURATION_S):
+    if not (isinstance(seconds, (int, float)) and 0.0 <= seconds <= MAX_REALTIME_DURATION_S):
         raise ParameterError(
             f"Sil.{method}",
             name,
-            f"{seconds!r} must be a time in (0, {MAX_REALTIME_DURATION_S:g}] s",
+            f"{seconds!r} must be a time in [0, {MAX_REALTIME_DURATION_S:g}] s",
         )

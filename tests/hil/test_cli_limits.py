@@ -207,7 +207,7 @@ def test_a_scenario_duration_has_a_limit(tmp_path: Path) -> None:
 
 
 # -- the SIL ------------------------------------------------------------------------------
-@pytest.mark.parametrize("seconds", [-1.0, 0.0, math.nan, math.inf, 1e12])
+@pytest.mark.parametrize("seconds", [-1.0, -1e-9, math.nan, math.inf, 1e12])
 def test_the_sil_refuses_a_time_that_is_no_time(sil: Sil, seconds: float) -> None:
     with pytest.raises(ParameterError, match=r"Sil\.run: seconds"):
         sil.run(seconds)
