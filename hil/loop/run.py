@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from espsim.dbc.errors import ParameterError
+from espsim.dbc.limits import MAX_LOCKSTEP_DURATION_S, MIN_RUN_DURATION_S
 from espsim.hil.loop.rig import LockstepRig, Setup
 from espsim.hil.report.recorder import open_log
 from espsim.hil.report.trace import Trace, TruthTrace
@@ -66,7 +68,16 @@ class RunResult:
 
 
 def run_lockstep(cfg: RunConfig) -> RunResult:
-    """Plant, ECU (unless ``esp`` is off) and a recorder in one process, stepped at 1 ms."""
+    """Plant, ECU (unless ``esp`` is off) and a recorder in one process, stepped at 1 ms;
+    at most :data:`~dbc.limits.MAX_LOCKSTEP_DURATION_S` of simulated time (the trace is kept
+    in memory)."""
+    if not MIN_RUN_DURATION_S <= cfg.duration <= MAX_LOCKSTEP_DURATION_S:
+        raise ParameterError(
+            "duration_s",
+            "",
+            f"{cfg.duration!r} is outside {MIN_RUN_DURATION_S:g}–{MAX_LOCKSTEP_DURATION_S:g} s "
+            "of a lockstep run",
+        )
     writer = open_log(cfg.log_path)
     try:
         with LockstepRig(cfg, bus=cfg.bus, writer=writer) as rig:

@@ -10,6 +10,7 @@ upper case here). A malformed line, a duplicate key or a key outside any section
 from __future__ import annotations
 
 import re
+import stat
 from pathlib import Path
 
 from espsim.dbc.errors import ParameterError
@@ -82,9 +83,10 @@ def read_tir(path: str | Path) -> Sections:
     """:func:`parse_tir` of a file; a missing or unreadable file names itself."""
     path = Path(path)
     try:
-        if not path.is_file():  # a directory, a device or a pipe would never end or fail late
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode):  # a directory, a device or a pipe: never ends
             raise TirError(str(path), "", "not a regular file; give a .tir file")
-        if path.stat().st_size > MAX_PARAMETER_FILE_BYTES:
+        if info.st_size > MAX_PARAMETER_FILE_BYTES:
             raise TirError(str(path), "", f"larger than {MAX_PARAMETER_FILE_BYTES} bytes")
         text = path.read_text(encoding="latin-1")  # tire tools write Latin-1 comments
     except OSError as exc:

@@ -66,8 +66,10 @@ def test_run_summary_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
 
 
 def test_run_rejects_bad_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["run", "--lockstep", "--duration", "-1", "--out", str(tmp_path)]) == 1
-    assert "--duration" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as usage:  # a range: argparse's usage error
+        main(["run", "--lockstep", "--duration", "-1", "--out", str(tmp_path)])
+    assert usage.value.code == 2
+    assert "argument --duration: -1 is outside" in capsys.readouterr().err
     assert main(["run", "--lockstep", "--vehicle", "assignment", "--out", str(tmp_path)]) == 1
     assert "no calibration named 'assignment'" in capsys.readouterr().err
     assert main(["run", "--lockstep", "--scenario", "nope", "--out", str(tmp_path)]) == 1

@@ -213,3 +213,18 @@ def test_the_sil_refuses_a_time_that_is_no_time(sil: Sil, seconds: float) -> Non
         sil.run(seconds)
     with pytest.raises(ParameterError, match=r"Sil\.run_until: within"):
         sil.run_until(lambda: True, seconds)
+
+
+@pytest.mark.parametrize("duration", [1e12, math.inf, -1.0])
+def test_the_lockstep_library_refuses_a_run_outside_its_limit(duration: float) -> None:
+    from espsim.hil.loop.run import RunConfig, run_lockstep
+    from espsim.hil.scenarios.scenario import load_scenario
+
+    cfg = RunConfig(
+        load_scenario("step-steer"),
+        load_vehicle("sedan"),
+        load_calibration("sedan"),
+        duration_s=duration,
+    )
+    with pytest.raises(ParameterError, match="of a lockstep run"):
+        run_lockstep(cfg)
