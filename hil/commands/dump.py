@@ -46,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "-n",
         "--count",
         metavar="N",
-        **ranged(Range(1, 10**12, integer=True), "stop after N printed frames (0 is refused)"),
+        **ranged(Range(1, 10**12, integer=True), "stop after N printed frames"),
     )
     parser.add_argument(
         "--duration", metavar="S", **ranged(NODE_DURATION_RANGE, "live: stop after S s")
