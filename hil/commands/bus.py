@@ -72,7 +72,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=0.0,
         metavar="S",
         **ranged(
-            Range(0.1, 86400.0, "s", zero=True),
+            Range(0.01, 86400.0, "s", zero=True),
             "print frame counts as JSON every S seconds (0: only at exit)",
         ),
     )
