@@ -18,6 +18,7 @@ import logging
 import can
 
 from espsim.dbc import Codec
+from espsim.dbc.secoc import SecOcSender
 from espsim.dbc.spec import MessageSpec
 
 log = logging.getLogger(__name__)
@@ -63,6 +64,8 @@ class PeriodicTask:
         """``now`` of the poll that took the last sync frame."""
         self._overrun_flag = False
         self._max_since_monitor = 0.0
+        self.authenticator: SecOcSender | None = None
+        """With ``--auth-key``: sends each secured PDU's authenticator right after it."""
 
     def poll(self, now: float) -> None:
         """Take pending frames; run the 10 ms cycle when it is due (or, with ``sync_on``, as
@@ -129,6 +132,25 @@ class PeriodicTask:
             self.send_errors += 1
             return
         self.sent[spec.name] = self.sent.get(spec.name, 0) + 1
+        if self.authenticator is not None:
+            self._authenticate(msg, now)
+
+    def _authenticate(self, msg: can.Message, now: float) -> None:
+        """Send the authenticator of ``msg`` if it is a secured PDU."""
+        assert self.authenticator is not None
+        auth = self.authenticator.authenticate(msg.arbitration_id, msg.data)
+        if auth is None:
+            return
+        frame = can.Message(
+            arbitration_id=auth[0], data=auth[1], is_extended_id=False, timestamp=now
+        )
+        try:
+            self.bus.send(frame)
+        except can.CanError:
+            self.send_errors += 1
+            return
+        name = self.authenticator.auth_name(msg.arbitration_id)
+        self.sent[name] = self.sent.get(name, 0) + 1
 
     def cycle_done(self, now: float, elapsed: float) -> None:
         """Record a cycle that took ``elapsed`` s of compute time."""

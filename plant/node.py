@@ -13,6 +13,7 @@ from collections.abc import Callable
 import can
 
 from espsim.dbc import Codec, MessageStatus
+from espsim.dbc.secoc import SecOcReceiver
 from espsim.dbc.spec import MessageSpec
 from espsim.dbc.units import KPH_PER_MPS
 from espsim.plant import ems
@@ -58,6 +59,9 @@ class PlantNode:
         self._next_due = {name: i * stagger_s for i, name in enumerate(TRANSMITTED)}
         self._next_send = 0.0
         """The earliest of ``_next_due``, s."""
+        self.authenticator: SecOcReceiver | None = None
+        """With ``--auth-key``: a secured request is obeyed only once its authenticator
+        verified it (:mod:`espsim.dbc.secoc`)."""
         self._request_id = net.message(REQUEST).frame_id
         self._engine_request_id = net.message(ems.REQUEST).frame_id
         errors = sim.vehicle.sensors
@@ -124,10 +128,13 @@ class PlantNode:
         status = self.rx.receive(msg, now)
         if status not in (MessageStatus.OK, MessageStatus.LOST_FRAMES):
             return
-        if msg.arbitration_id == self._engine_request_id:
+        frame_id = msg.arbitration_id
+        if self.authenticator is not None:  # a verified request's ID, from its authenticator
+            frame_id = self.authenticator.accept(frame_id, msg.data)
+        if frame_id == self._engine_request_id:
             e = self.rx[ems.REQUEST].values
             self.sim.engine_request(now, bool(e["EngReq_Active"]), e["EngReq_TorqueReduction"])
-        elif msg.arbitration_id == self._request_id:
+        elif frame_id == self._request_id:
             v = self.rx[REQUEST].values
             self.sim.request(
                 now,
@@ -223,7 +230,7 @@ class PlantNode:
     def summary(self) -> dict[str, object]:
         """Counts for reports: frames sent, receive verdicts, watchdog releases."""
         self.rx.update(self.sim.t)
-        return {
+        summary: dict[str, object] = {
             "sent": dict(self.sent),
             "send_errors": self.send_errors,
             "received": self.rx.summary(),
@@ -231,3 +238,6 @@ class PlantNode:
             "ems_request_timeouts": list(self.sim.torque_request.events),
             "simulated_s": self.sim.t,
         }
+        if self.authenticator is not None:
+            summary["authentication"] = self.authenticator.summary()
+        return summary

@@ -9,6 +9,7 @@ import can.cli
 
 from espsim.hil.commands.options import (
     DEFAULT_CALIBRATION,
+    add_auth_argument,
     add_ecu_argument,
     add_no_esp_argument,
 )
@@ -52,6 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="write cycle times, overruns, DTCs and counts (.json) at the end",
     )
+    add_auth_argument(parser, "the ECU sends an authenticator after each request")
     can.cli.add_bus_arguments(parser)
     parser.set_defaults(func=run)
 
@@ -61,10 +63,12 @@ def run(args: argparse.Namespace) -> int:
     from espsim.ecu.calibration import load_calibration
     from espsim.ecu.plugins import ECUS, validate
     from espsim.hil.bus.opening import open_bus
+    from espsim.hil.commands.plant import checked_key
     from espsim.hil.loop.realtime import announce, run_realtime, stop_on_signals, write_json
     from espsim.hil.loop.rig import build_ecu
 
     stop = stop_on_signals()
+    auth_key = checked_key(args.auth_key)
     calibration = load_calibration(args.calibration)
     validate(ECUS, args.ecu)  # before the bus: a typo is reported as a typo
     fmu = ecu_fmu_from_args(args)
@@ -81,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
             sync_on=sync,
             ecu=args.ecu,
             ecu_fmu=fmu,
+            auth_key=auth_key,
         )
         name = args.ecu if fmu is None else fmu.label
         announce(f"espsim ecu ready: ECU {name}, calibration {calibration.name}")

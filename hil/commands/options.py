@@ -91,3 +91,22 @@ def add_ecu_argument(parser: argparse.ArgumentParser, *, external: bool = False)
         help="the ECU algorithm: espsim (default), pd (a PD yaw-rate controller), an "
         f"entry point of the group espsim.ecus, or module:Class{extra} (list: espsim ecus)",
     )
+
+
+AUTH_KEY_ENVIRONMENT = "ESPSIM_AUTH_KEY"
+"""The key file when ``--auth-key`` is not given (a CI job or a shell profile sets it once)."""
+
+
+def add_auth_argument(parser: argparse.ArgumentParser, who: str) -> None:
+    """Add ``--auth-key FILE`` (default: ``$ESPSIM_AUTH_KEY``); the namespace gets
+    ``auth_key`` (a path, or None: no authentication)."""
+    import os
+
+    parser.add_argument(
+        "--auth-key",
+        default=os.environ.get(AUTH_KEY_ENVIRONMENT) or None,
+        metavar="FILE",
+        help=f"authenticate the brake and engine requests (SecOC, AES-128-CMAC): {who}; FILE "
+        "holds the 16-byte key (raw, or 32 hex digits); freshness state is kept next to it "
+        f"(default: ${AUTH_KEY_ENVIRONMENT}, else off)",
+    )

@@ -8,7 +8,7 @@ from typing import Any
 
 import can.cli
 
-from espsim.hil.commands.options import add_scenario_arguments
+from espsim.hil.commands.options import add_auth_argument, add_scenario_arguments
 
 HOLD_LIMIT_S = 60.0
 """s: how long --hold keeps the car on the bus without being stopped."""
@@ -51,6 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="busy-wait the last 0.3 ms before each frame is due, so frames leave on time "
         "(default: on; about 12%% of a core)",
     )
+    add_auth_argument(parser, "the HCU and the EMS obey only verified requests")
     can.cli.add_bus_arguments(parser)
     parser.set_defaults(func=run)
 
@@ -65,13 +66,20 @@ def run(args: argparse.Namespace) -> int:
     from espsim.plant.vehicle import load_vehicle
 
     stop = stop_on_signals()
+    auth_key = checked_key(args.auth_key)
     scenario, vehicle = on_road(load_scenario(args.scenario), load_vehicle(args.vehicle), args.mu)
     duration = args.duration if args.duration is not None else scenario.duration_s
     bus = open_bus(args)
     try:
         codec = Codec()
         plant = build_plant(
-            vehicle, scenario.driver(vehicle), bus, codec, seed=args.seed, truth_until_s=duration
+            vehicle,
+            scenario.driver(vehicle),
+            bus,
+            codec,
+            seed=args.seed,
+            truth_until_s=duration,
+            auth_key=auth_key,
         )
         node, sim, truth = plant.node, plant.sim, plant.truth
         assert truth is not None
@@ -94,6 +102,16 @@ def run(args: argparse.Namespace) -> int:
     summary["simulated_s"] = simulated
     write_json(args.summary, summary)
     return 0
+
+
+def checked_key(path: str | None) -> Path | None:
+    """``--auth-key`` as a path, its key checked (a clear error before the bus opens)."""
+    if path is None:
+        return None
+    from espsim.dbc.secoc import load_key
+
+    load_key(path)
+    return Path(path)
 
 
 def wait_for_frame(bus: can.BusABC, frame_id: int, stop: Any) -> None:

@@ -14,6 +14,7 @@ if TYPE_CHECKING:
 import can.cli
 
 from espsim.hil.commands.options import (
+    add_auth_argument,
     add_ecu_argument,
     add_no_esp_argument,
     add_scenario_arguments,
@@ -78,6 +79,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG report")
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    add_auth_argument(parser, "the ECU authenticates, the HCU and the EMS verify")
     can.cli.add_bus_arguments(parser, group_title="bus (default: start the built-in bus server)")
     parser.set_defaults(func=run)
 
@@ -95,6 +97,7 @@ def build_config(args: argparse.Namespace) -> Any:
         mu=args.mu,
         ecu=args.ecu,
         ecu_fmu=ecu_fmu_from_args(args),
+        auth_key=getattr(args, "auth_key", None),
     )
     if args.duration is not None and not args.duration > 0:
         raise ParameterError("--duration", "", f"{args.duration!r} must be > 0 s")
@@ -108,6 +111,7 @@ def build_config(args: argparse.Namespace) -> Any:
         seed=args.seed,
         ecu=setup.ecu,
         ecu_fmu=setup.ecu_fmu,
+        auth_key=setup.auth_key,
         duration_s=args.duration,
         log_path=log,
         scenario_ref=args.scenario,
@@ -230,6 +234,12 @@ def print_summary(report: RunReport) -> None:
         w("  DTCs: " + ", ".join(f"{d['code']} {d['text']}" for d in ecu["dtcs"]) + "\n")
     if ecu["fault"]:
         w(f"  ECU FAULT: {ecu['fault']}\n")
+    for name, counts in report.get("authentication", {}).items():
+        w(f"  authentication {name}: {counts['ok']} ok, {counts['rejected']} rejected")
+        shown = ", ".join(
+            f"{n} {k}" for k, n in counts.items() if n and k not in ("ok", "rejected")
+        )
+        w(f" ({shown})\n" if shown else "\n")
     rtf = report["real_time_factor"]
     w(
         f"\n  {report['simulated_time_s']:.2f} s simulated in {report['wall_time_s']:.2f} s wall"

@@ -177,6 +177,7 @@ def plant_arguments(
     esp: bool,
     truth: Path | None = None,
     summary: Path | None = None,
+    auth_key: Path | None = None,
 ) -> list[str]:
     """``espsim plant`` arguments of a run's plant process: it holds the car at the end, and
     with an ECU it starts on the ECU's first brake request."""
@@ -195,6 +196,7 @@ def plant_arguments(
         *(["--summary", str(summary)] if summary is not None else []),
         "--hold",
         *(["--start-on", "ESP_BrakeRequest"] if esp else []),
+        *(["--auth-key", str(auth_key.resolve())] if auth_key is not None else []),
         *bus_arguments(bus),
     ]
 
@@ -207,6 +209,7 @@ def ecu_arguments(
     summary: Path | None = None,
     ecu: str = DEFAULT_ECU,
     fmu: EcuFmu | None = None,
+    auth_key: Path | None = None,
 ) -> list[str]:
     """``espsim ecu`` arguments of a run's ECU process."""
     return [
@@ -221,6 +224,7 @@ def ecu_arguments(
         ),
         *(["--off"] if off else []),
         *(["--summary", str(summary)] if summary is not None else []),
+        *(["--auth-key", str(auth_key.resolve())] if auth_key is not None else []),
         *bus_arguments(bus),
     ]
 
@@ -310,6 +314,7 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                         esp=cfg.esp,
                         truth=work / "truth.npz",
                         summary=work / "plant.json",
+                        auth_key=cfg.auth_key,
                     ),
                     work,
                 )
@@ -330,6 +335,7 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                             summary=work / "ecu.json",
                             ecu=cfg.ecu_name,
                             fmu=cfg.ecu_fmu,
+                            auth_key=cfg.auth_key,
                         ),
                         work,
                         env=plugin_environment(cfg.ecu_name),

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import can
@@ -81,6 +82,9 @@ class Setup:
     ``module:Class``) or the factory itself."""
     ecu_fmu: EcuFmu | None = None
     """An FMU as the ECU instead of ``ecu`` (``--ecu-fmu``, :mod:`espsim.hil.fmi`)."""
+    auth_key: Path | None = None
+    """The SecOC key file (``--auth-key``): the ECU authenticates its requests, the HCU and
+    the EMS obey only verified ones (:mod:`espsim.dbc.secoc`). None: no authentication."""
 
     @property
     def ecu_name(self) -> str:
@@ -102,6 +106,7 @@ def resolve(
     driver: DriverInput | None = None,
     ecu: str | EcuFactory = DEFAULT_ECU,
     ecu_fmu: EcuFmu | None = None,
+    auth_key: str | Path | None = None,
 ) -> Setup:
     """A :class:`Setup` from names, files or objects. The road friction is ``mu`` over the
     scenario's over the vehicle's own; the calibration defaults to the vehicle's name."""
@@ -117,8 +122,21 @@ def resolve(
         validate_plugin(ECUS, ecu)  # a clear error now, before any process starts
     if ecu_fmu is not None:
         ecu_fmu.check()
+    if auth_key is not None:
+        from espsim.dbc.secoc import load_key
+
+        auth_key = Path(auth_key)
+        load_key(auth_key)  # a clear error now, before any node or process starts
     return Setup(
-        scenario, vehicle, calibration, esp=esp, seed=seed, driver=driver, ecu=ecu, ecu_fmu=ecu_fmu
+        scenario,
+        vehicle,
+        calibration,
+        esp=esp,
+        seed=seed,
+        driver=driver,
+        ecu=ecu,
+        ecu_fmu=ecu_fmu,
+        auth_key=auth_key,
     )
 
 
@@ -140,9 +158,11 @@ def build_plant(
     seed: int = 0,
     truth: bool = True,
     truth_until_s: float | None = None,
+    auth_key: Path | None = None,
 ) -> PlantSide:
     """The plant node on ``bus``; with ``truth`` its every step is kept (up to
-    ``truth_until_s`` s of simulated time, when given)."""
+    ``truth_until_s`` s of simulated time, when given); with ``auth_key`` it obeys only
+    authenticated requests."""
     sim = PlantSimulation(vehicle, driver)
     states = TruthTrace() if truth else None
     if states is not None:
@@ -156,7 +176,12 @@ def build_plant(
                     states.record(t, s, u, sim.steering_wheel_deg())
 
             sim.on_step = record
-    return PlantSide(sim, PlantNode(bus, codec, sim, seed=seed), states)
+    node = PlantNode(bus, codec, sim, seed=seed)
+    if auth_key is not None:
+        from espsim.dbc.secoc import SecOcReceiver
+
+        node.authenticator = SecOcReceiver(codec.network, auth_key)
+    return PlantSide(sim, node, states)
 
 
 def build_ecu(
@@ -168,21 +193,30 @@ def build_ecu(
     sync_on: str | None = None,
     ecu: str | EcuFactory = DEFAULT_ECU,
     ecu_fmu: EcuFmu | None = None,
+    auth_key: Path | None = None,
 ) -> EcuNode | FmuEcuNode:
     """The ECU node on ``bus``: the FMU ``ecu_fmu`` if given (:mod:`espsim.hil.fmi`), else
-    the ECU algorithm ``ecu`` (espsim's ESP function by default) with ``calibration``."""
+    the ECU algorithm ``ecu`` (espsim's ESP function by default) with ``calibration``; with
+    ``auth_key`` it sends an authenticator after each secured request."""
+    node: EcuNode | FmuEcuNode
     if ecu_fmu is not None:
         from espsim.hil.fmi.node import build_fmu_ecu
 
-        return build_fmu_ecu(ecu_fmu, bus, codec, esp=esp, sync_on=sync_on)
-    from espsim.ecu.node import EcuNode
+        node = build_fmu_ecu(ecu_fmu, bus, codec, esp=esp, sync_on=sync_on)
+    else:
+        from espsim.ecu.node import EcuNode
 
-    factory = load_plugin(ECUS, ecu)
-    try:
-        return EcuNode(bus, codec, calibration, enabled=esp, sync_on=sync_on, algorithm=factory)
-    except Exception as exc:
-        name = ecu if isinstance(ecu, str) else repr(ecu)
-        raise PluginError(f"ECU {name!r} failed to start: {type(exc).__name__}: {exc}") from exc
+        factory = load_plugin(ECUS, ecu)
+        try:
+            node = EcuNode(bus, codec, calibration, enabled=esp, sync_on=sync_on, algorithm=factory)
+        except Exception as exc:
+            name = ecu if isinstance(ecu, str) else repr(ecu)
+            raise PluginError(f"ECU {name!r} failed to start: {type(exc).__name__}: {exc}") from exc
+    if auth_key is not None:
+        from espsim.dbc.secoc import SecOcSender
+
+        node.authenticator = SecOcSender(codec.network, auth_key)
+    return node
 
 
 class LockstepRig:
@@ -227,7 +261,13 @@ class LockstepRig:
         probe = self._bus(ecu_side, bus) if record else None
         self.can_bus = self._bus(ecu_side, bus) if test_bus else None
         plant = build_plant(
-            setup.vehicle, setup.make_driver(), plant_bus, self.codec, seed=setup.seed, truth=truth
+            setup.vehicle,
+            setup.make_driver(),
+            plant_bus,
+            self.codec,
+            seed=setup.seed,
+            truth=truth,
+            auth_key=setup.auth_key,
         )
         self.sim = plant.sim
         self.plant = plant.node
@@ -239,6 +279,7 @@ class LockstepRig:
             esp=setup.esp,
             ecu=setup.ecu,
             ecu_fmu=setup.ecu_fmu,
+            auth_key=setup.auth_key,
         )
         self.recorder = Recorder(probe, self.trace, writer) if probe is not None else None
         nodes: list[Node] = [self.plant]

@@ -64,8 +64,10 @@ class _RunReport(TypedDict):
 
 
 class RunReport(_RunReport, total=False):
-    """A run's report; ``espsim run`` adds where it wrote its files."""
+    """A run's report; ``espsim run`` adds where it wrote its files; with authentication on
+    the HCU's and EMS's verdicts per secured message (``authentication``)."""
 
+    authentication: dict[str, dict[str, int]]
     log: str
     report: str
     metrics_file: str
@@ -88,7 +90,7 @@ def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
     ecu = result.ecu or {}
     evaluation = dict(result.evaluation)
     verdict = evaluation.pop("verdict", None)
-    return {
+    report: RunReport = {
         "scenario": cfg.scenario.name,
         "maneuver": cfg.scenario.maneuver,
         "mode": result.mode,
@@ -113,6 +115,9 @@ def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
         "simulated_time_s": result.simulated_s,
         "real_time_factor": result.simulated_s / result.wall_s if result.wall_s > 0 else None,
     }
+    if "authentication" in result.plant:  # only with authentication on: other digests stay
+        report["authentication"] = result.plant["authentication"]
+    return report
 
 
 def _finite(values: dict[str, Any]) -> dict[str, Any]:

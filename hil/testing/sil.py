@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol
 
 import can
@@ -56,6 +57,9 @@ class SilConfig:
     ``[sys.executable, "my_ecu.py", "{bus}"]``; ``{bus}`` becomes the ECU side's python-can
     arguments, and ``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_CONFIG`` name it too
     (:mod:`espsim.hil.loop.external`)."""
+    auth_key: str | Path | None = None
+    """A SecOC key file: the ECU authenticates its brake and engine requests, the HCU and
+    the EMS obey only verified ones (``--auth-key``; :mod:`espsim.dbc.secoc`)."""
 
 
 class SilRig(Protocol):

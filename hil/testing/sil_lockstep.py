@@ -56,6 +56,7 @@ class LockstepSilRig(RigParts):
             seed=cfg.seed,
             driver=cfg.driver,
             ecu=cfg.ecu,
+            auth_key=cfg.auth_key,
         )
         rig = LockstepRig(
             setup,

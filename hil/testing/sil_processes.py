@@ -97,6 +97,7 @@ class ProcessSilRig(RigParts):
         self.can_bus = test_bus
         work = Path(self._work.name)
         scenario = cfg.scenario
+        auth_key = None if cfg.auth_key is None else Path(cfg.auth_key)
         self._args["plant"] = plant_arguments(
             scenario,
             cfg.vehicle,
@@ -105,10 +106,13 @@ class ProcessSilRig(RigParts):
             duration=3600.0,
             mu=cfg.mu,
             esp=cfg.esp,
+            auth_key=auth_key,
         )
         ecu = cfg.ecu if isinstance(cfg.ecu, str) else plugin_reference(cfg.ecu)
         self._ecu_env = plugin_environment(ecu)
-        self._args["ecu"] = ecu_arguments(calibration, config("ecu"), off=not cfg.esp, ecu=ecu)
+        self._args["ecu"] = ecu_arguments(
+            calibration, config("ecu"), off=not cfg.esp, ecu=ecu, auth_key=auth_key
+        )
         self._ecu_bus = config("ecu")
         self._spawn_threads()  # until the processes are ready, ``now`` stays 0
         self.children["plant"] = Child("plant", self._args["plant"], work)

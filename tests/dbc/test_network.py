@@ -29,6 +29,7 @@ MESSAGES = [
 ]
 SHORT = {"ESP_EngineRequest": 4}  # a reduction and a flag: 4 bytes keep the bus below 20 %
 COUNTS = {"ESP_ActiveDTCs", "ESPMon_OverrunCount"}  # plain counts: no unit
+COUNTS |= {f"{m}Auth_{s}" for m in ("BrkReq", "EngReq") for s in ("Freshness", "MAC")}  # SecOC
 
 # (message, signal, coarsest resolution, physical range it must cover, signed)
 RESOLUTIONS = [

@@ -34,7 +34,11 @@ def test_table_lists_every_message(codec: Codec, capsys: pytest.CaptureFixture[s
     bits = sum((47 + 8 * s.length) / s.cycle_time_s for s in cyclic)  # type: ignore[operator]
     load = 100 * bits / 500_000
     assert f"Offered load: {rate:.0f} frames/s, {load:.1f} % of 500 kbit/s" in out
-    assert load < 20.0  # issue 13: the engine messages keep the offered load below 20 %
+    # issue 13: the engine messages keep the offered load below 20 %; the SecOC authenticators
+    # (issue 17 §5) travel only with --auth-key and add 4.4 points
+    auth = sum((47 + 8 * s.length) / s.cycle_time_s for s in cyclic if s.name.endswith("Auth"))  # type: ignore[operator]
+    assert 100 * (bits - auth) / 500_000 < 20.0
+    assert load < 25.0
 
 
 def test_json(codec: Codec, capsys: pytest.CaptureFixture[str]) -> None:
