@@ -189,7 +189,7 @@ def test_receiver_restart_still_rejects_replays(codec: Codec, key: Path) -> None
 def test_unwritable_state_is_a_clear_error(codec: Codec, tmp_path: Path) -> None:
     key = write_key(tmp_path)
     state_path(key, "ESP_BrakeRequest", "rx").mkdir()
-    with pytest.raises(AuthKeyError, match="freshness state file .*ESP_BrakeRequest.fv-rx"):
+    with pytest.raises(AuthKeyError, match=r"freshness state file .*ESP_BrakeRequest\.fv-rx"):
         SecOcReceiver(codec.network, key)
     state_path(key, "ESP_EngineRequest", "tx").write_bytes(b"abc")
     with pytest.raises(AuthKeyError, match="3 bytes, not 8"):
