@@ -34,6 +34,7 @@ COMPILED = [
     "dbc/network.py",
     "dbc/raw.py",
     "dbc/receive.py",
+    "dbc/secoc.py",
     "dbc/spec.py",
     "dbc/transmit.py",
     "dbc/units.py",

@@ -195,7 +195,8 @@ def plant_arguments(
         *(["--truth", str(truth)] if truth is not None else []),
         *(["--summary", str(summary)] if summary is not None else []),
         "--hold",
-        *(["--start-on", "ESP_BrakeRequest"] if esp else []),
+        # with authentication: on the first authenticator, so the node sees whole pairs
+        *(["--start-on", "ESP_BrakeRequest" + ("Auth" if auth_key else "")] if esp else []),
         *(["--auth-key", str(auth_key.resolve())] if auth_key is not None else []),
         *bus_arguments(bus),
     ]
