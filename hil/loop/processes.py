@@ -179,8 +179,8 @@ def plant_arguments(
     summary: Path | None = None,
     auth_key: Path | None = None,
 ) -> list[str]:
-    """``espsim plant`` arguments of a run's plant process: it holds the car at the end, and
-    with an ECU it starts on the ECU's first brake request."""
+    """``espsim plant`` arguments of a run's plant process: it holds the car at the end; with
+    an ECU it starts on its first brake request (``auth_key``: authenticator, so whole pairs)."""
     return [
         "plant",
         "--scenario",
@@ -195,7 +195,6 @@ def plant_arguments(
         *(["--truth", str(truth)] if truth is not None else []),
         *(["--summary", str(summary)] if summary is not None else []),
         "--hold",
-        # with authentication: on the first authenticator, so the node sees whole pairs
         *(["--start-on", "ESP_BrakeRequest" + ("Auth" if auth_key else "")] if esp else []),
         *(["--auth-key", str(auth_key.resolve())] if auth_key is not None else []),
         *bus_arguments(bus),

@@ -148,3 +148,27 @@ def test_missing_key_file_is_a_clear_error(
     assert code != 0
     assert f"auth key file {missing}: cannot read it" in err
     assert "Traceback" not in err
+
+
+def test_sil_config_key_file(tmp_path: Path) -> None:
+    """``SilConfig(auth_key=...)``: the SIL's ECU authenticates, its HCU verifies; a spoof
+    sent on the SIL's test bus is refused."""
+    from espsim.hil.testing.sil import Sil, SilConfig
+
+    with Sil(SilConfig(scenario="step-steer", auth_key=key_file(tmp_path))) as sil:
+        sil.run(0.5)
+        bus = sil.can_bus
+        assert bus is not None
+        tx = sil.codec.transmitter()
+        state = sil.plant.rx["ESP_BrakeRequest"]
+        last = state.counter
+        for _ in range(200):  # right after each genuine request, with the next E2E counter
+            sil.run(0.001)
+            if state.counter != last:
+                last = (int(state.counter or 0) + 1) % 16
+                bus.send(tx.encode_raw("ESP_BrakeRequest", SPOOF, counter=last))
+        sil.run(0.5)
+        counts = sil.plant.summary()["authentication"]["ESP_BrakeRequest"]
+        assert sil.sim.pressures[0] < 1.0  # step steer: no driver braking, no spoofed 80 bar
+    assert counts["ok"] >= 95
+    assert counts["rejected"] >= 8  # each spoof makes the next genuine one look repeated
