@@ -3,8 +3,11 @@
 With ``sync_on`` (e.g. ``IMU_YawRateAccel``) the task runs as soon as that message arrives, as
 ECUs synchronise their task to a sensor cluster; the 10 ms grid (stretched by 20 %) is the
 fallback when it does not come. Without it the task is purely time-triggered. The compute time
-of every cycle is measured; a cycle that takes longer than its period, or starts a period late,
-is a deadline overrun.
+of every cycle is measured; a cycle that takes longer than its period, or starts more than a
+period late, is a deadline overrun. "Late" is measured against the time grid and against the
+previous cycle's start: a task synced to a frame that was stalled (a stopped process, a frozen
+scheduler) starts its next cycle on the first frame it takes, on time for the grid, but the
+gap since its last cycle shows the cycles that never ran (``missed_cycles``).
 
 Shared by espsim's ECU node (:class:`espsim.ecu.node.EcuNode`) and the FMU ECU node
 (:class:`espsim.hil.fmi.node.FmuEcuNode`): a subclass implements :meth:`PeriodicTask.run_cycle`
@@ -61,6 +64,10 @@ class PeriodicTask:
         """A usable sync frame arrived since the last poll."""
         self._last_sync: float | None = None
         """``now`` of the poll that took the last sync frame."""
+        self.missed_cycles = 0
+        """Cycles that never ran: a gap between two cycle starts of more than two periods."""
+        self.longest_gap_s = 0.0
+        """The longest time between two cycle starts, s."""
         self._overrun_flag = False
         self._max_since_monitor = 0.0
 
@@ -85,10 +92,17 @@ class PeriodicTask:
         if now + 1e-9 < self._next_cycle:
             return
         late = now - self._next_cycle
-        if late > self.period_s:  # a whole period missed: the deadline has passed
-            missed = int(late // self.period_s)
-            self._count_overrun(now, missed, f"started {late * 1000:.1f} ms late")
-            self._next_cycle += self.period_s * missed
+        behind = late  # against the grid, and against the last cycle (a stalled synced task)
+        if self._last_cycle is not None:
+            gap = now - self._last_cycle
+            self.longest_gap_s = max(self.longest_gap_s, gap)
+            behind = max(behind, gap - self.period_s)
+        if behind > self.period_s:  # a whole period missed: the deadline has passed
+            missed = int(behind // self.period_s)
+            self.missed_cycles += missed
+            self._count_overrun(now, missed, f"started {behind * 1000:.1f} ms late")
+        if late > self.period_s:  # the grid skips the cycles that did not run
+            self._next_cycle += self.period_s * int(late // self.period_s)
         self._next_cycle += self.period_s * (SYNC_FALLBACK if self._sync_id is not None else 1.0)
         self._last_cycle = now
         self.run_cycle(now)
@@ -162,6 +176,8 @@ class PeriodicTask:
         return {
             "cycles": self.cycles,
             "deadline_overruns": self.overruns,
+            "missed_cycles": self.missed_cycles,
+            "longest_gap_ms": self.longest_gap_s * 1000,
             "cycle_ms": {
                 "median": pct(0.5),
                 "p99": pct(0.99),

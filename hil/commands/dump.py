@@ -121,11 +121,18 @@ def run(args: argparse.Namespace) -> int:
                 if not show(msg):
                     break
         return 0
+    from espsim.hil.bus.liveness import BusWatch
+
     bus = open_bus(args)
+    watch = BusWatch(bus)  # a lost bus ends the dump with an error
     end = None if args.duration is None else time.monotonic() + args.duration
     try:
         while end is None or time.monotonic() < end:
-            live = bus.recv(timeout=0.1)
+            watch.check(time.monotonic())
+            try:
+                live = bus.recv(timeout=0.1)
+            except can.CanError as exc:
+                raise (watch.explain(exc) or exc) from None
             if live is not None and not show(live):
                 break
     except KeyboardInterrupt:

@@ -91,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
             wake_on=(bus, node) if sync else None,
             spin=args.spin,
             bus=bus,
+            watch=bus,  # a lost bus ends the ECU with an error (espsim.hil.bus.liveness)
         )
     finally:
         bus.shutdown()

@@ -80,11 +80,11 @@ def run(args: argparse.Namespace) -> int:
             wait_for_frame(bus, codec.network.message(args.start_on).frame_id, stop)
             announce("espsim plant started")  # a supervisor waiting for an external ECU
         clock = RealTimeClock()
-        run_realtime([node], duration, stop, clock, spin=args.spin)
+        run_realtime([node], duration, stop, clock, spin=args.spin, watch=bus)
         simulated = sim.t
         if args.hold and not stop.is_set():
             announce("espsim plant done")
-            run_realtime([node], duration + HOLD_LIMIT_S, stop, clock, spin=args.spin)
+            run_realtime([node], duration + HOLD_LIMIT_S, stop, clock, spin=args.spin, watch=bus)
     finally:
         bus.shutdown()
     if args.truth is not None:
@@ -97,8 +97,18 @@ def run(args: argparse.Namespace) -> int:
 
 
 def wait_for_frame(bus: can.BusABC, frame_id: int, stop: Any) -> None:
-    """Block until a frame with ``frame_id`` arrives (or ``stop`` is set)."""
+    """Block until a frame with ``frame_id`` arrives (or ``stop`` is set); a lost bus is an
+    error."""
+    import time
+
+    from espsim.hil.bus.liveness import BusWatch
+
+    watch = BusWatch(bus)
     while not stop.is_set():
-        msg = bus.recv(timeout=0.1)
+        watch.check(time.monotonic())
+        try:
+            msg = bus.recv(timeout=0.1)
+        except can.CanError as exc:
+            raise (watch.explain(exc) or exc) from None
         if msg is not None and msg.arbitration_id == frame_id:
             return

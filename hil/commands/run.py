@@ -121,21 +121,40 @@ def build_config(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    """SIGINT, SIGTERM and SIGHUP stop the run alike: what ran so far is reported and kept,
+    the exit code is 128 + the signal (:mod:`espsim.hil.loop.interrupt`)."""
+    from espsim.hil.loop.interrupt import RunInterrupted, StopSignals
+
+    with StopSignals().installed() as signals:
+        try:
+            return _run(args, signals)
+        except RunInterrupted as exc:  # before the run was under way: nothing to report
+            print(f"espsim: interrupted by {exc.name}", file=sys.stderr)
+            return exc.exit_code
+
+
+def _run(args: argparse.Namespace, signals: Any) -> int:
+    import signal
+
     from espsim.hil.loop.run import run_lockstep
     from espsim.hil.report.metrics import metrics
+    from espsim.hil.report.outputs import check_outputs
 
     check_external(args)
     cfg = build_config(args)
+    out: Path = args.out
+    check_outputs(out, cfg.log_path)  # before anything starts
     if args.lockstep:
-        result = run_lockstep(cfg)
+        result = run_lockstep(cfg, signals)
     else:
         from espsim.hil.loop.processes import run_processes
 
-        result = run_processes(cfg, bus_config(args))
+        result = run_processes(cfg, check_process_bus(bus_config(args)), signals)
     report = metrics(cfg, result)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
     report["log"] = str(cfg.log_path)
+    if result.interrupted:
+        report["interrupted"] = result.interrupted
+    errors = [result.error] if result.error else []
     json_path = out / f"{cfg.scenario.name}.json"
     if not args.no_plot:
         from espsim.hil.report.plots import plot_run
@@ -145,16 +164,52 @@ def run(args: argparse.Namespace) -> int:
             f"{cfg.scenario.description} — {cfg.vehicle.name}, μ {report['mu']:g}, "
             f"ESP {'on' if cfg.esp else 'off'}, {result.mode}: {verdict}"
         )
-        report["report"] = str(
-            plot_run(result.trace, result.truth, title, out / f"{cfg.scenario.name}.png")
-        )
+        png = out / f"{cfg.scenario.name}.png"
+        try:
+            report["report"] = str(plot_run(result.trace, result.truth, title, png))
+        except OSError as exc:  # a full disk: the metrics are still written if they can be
+            errors.append(f"{png}: cannot write the report: {exc.strerror or exc}")
+    if errors:
+        report["error"] = "; ".join(errors)
     report["metrics_file"] = str(json_path)
-    json_path.write_text(json.dumps(report, indent=2) + "\n")
+    try:
+        json_path.write_text(json.dumps(report, indent=2) + "\n")
+    except OSError as exc:
+        errors.append(f"{json_path}: cannot write the metrics: {exc.strerror or exc}")
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         print_summary(report)
+    for error in errors:
+        print(f"espsim: error: {error}", file=sys.stderr)
+    if result.interrupted:
+        print(f"espsim: interrupted by {result.interrupted}", file=sys.stderr)
+        return 128 + signal.Signals[result.interrupted].value
+    if errors:
+        return 1
     return 0 if report["ecu"]["fault"] is None else 1
+
+
+def check_process_bus(config: dict[str, Any] | None) -> dict[str, Any] | None:
+    """A bus the run's processes can share, checked before they start: not python-can's
+    in-process ``virtual`` bus, and a socketcand server that answers (at once, not after
+    python-can's 10 s of retries)."""
+    from espsim.dbc.errors import ParameterError
+    from espsim.hil.bus.opening import probe_socketcand
+
+    if config is None:
+        return None
+    if config.get("interface") == "virtual":
+        raise ParameterError(
+            "-i virtual",
+            "",
+            "python-can's virtual bus lives inside one process, so the plant and ECU "
+            "processes cannot share it; drop -i (espsim run starts its bus server), name "
+            "another bus (-i socketcand ..., -i socketcan -c vcan0) or use --lockstep",
+        )
+    if config.get("interface") == "socketcand" and "host" in config:
+        probe_socketcand(str(config["host"]), int(config.get("port", 29536)))
+    return config
 
 
 def check_external(args: argparse.Namespace) -> None:
@@ -224,7 +279,14 @@ def print_summary(report: RunReport) -> None:
         c = ecu["cycle_ms"]
         w(
             f"\n  ECU cycle {c['median']:.3f} ms median, {c['p99']:.3f} ms p99, "
-            f"{ecu['deadline_overruns']} deadline overruns\n"
+            f"{ecu['deadline_overruns']} deadline overruns"
+            + (
+                f", {ecu['missed_cycles']} missed cycles (longest gap "
+                f"{ecu.get('longest_gap_ms', 0.0):.0f} ms)"
+                if ecu.get("missed_cycles")
+                else ""
+            )
+            + "\n"
         )
     if ecu["dtcs"]:
         w("  DTCs: " + ", ".join(f"{d['code']} {d['text']}" for d in ecu["dtcs"]) + "\n")

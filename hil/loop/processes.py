@@ -5,7 +5,9 @@ starts the scenario). This process records the bus. When the plant has finished,
 the server are stopped with SIGTERM and write their results. A child that dies early stops the
 run: everything else is terminated and :class:`ChildDiedError` names the child, its exit code and
 the end of its error output. Children die with this process (Linux ``PR_SET_PDEATHSIG``), so
-even a killed supervisor leaves no orphans.
+even a killed supervisor leaves no orphans. SIGINT, SIGTERM and SIGHUP end the run early the
+same orderly way (:mod:`espsim.hil.loop.interrupt`); the children run in sessions of their own,
+so a terminal's signals reach only this process.
 """
 
 from __future__ import annotations
@@ -20,20 +22,27 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
-
-import can
 
 from espsim.dbc import Codec
 from espsim.dbc.errors import EspsimError
 from espsim.hil.bus.opening import low_latency
-from espsim.hil.fmi import EcuFmu
+from espsim.hil.loop.child_args import bus_arguments as bus_arguments
+from espsim.hil.loop.child_args import ecu_arguments as ecu_arguments
+from espsim.hil.loop.child_args import plant_arguments as plant_arguments
 from espsim.hil.loop.environment import plugin_environment
-from espsim.hil.loop.rig import DEFAULT_ECU, EXTERNAL_ECU
+from espsim.hil.loop.interrupt import RunInterrupted, StopSignals
+from espsim.hil.loop.rig import EXTERNAL_ECU
 from espsim.hil.loop.run import RunConfig, RunResult
-from espsim.hil.report.recorder import Recorder, open_log
+from espsim.hil.report.recorder import (
+    LogWriteError,
+    Recorder,
+    close_log,
+    open_log,
+    recording,
+    replay,
+)
 from espsim.hil.report.trace import Trace, TruthTrace
 
 STARTUP_TIMEOUT_S = 30.0
@@ -89,7 +98,9 @@ class Child:
             text=True,
             preexec_fn=_die_with_parent,
             env=env,
-            start_new_session=argv is not None,
+            # its own session: a terminal's Ctrl-C (or a hang-up) reaches only this process,
+            # which stops the children in order (the server last, so it records every frame)
+            start_new_session=True,
         )
 
     def line_waiter(self, prefix: str) -> threading.Event:
@@ -166,189 +177,87 @@ class Child:
         return self.proc.returncode
 
 
-def plant_arguments(
-    scenario: str,
-    vehicle: str,
-    bus: dict[str, Any],
-    *,
-    seed: int,
-    duration: float,
-    mu: float | None,
-    esp: bool,
-    truth: Path | None = None,
-    summary: Path | None = None,
-) -> list[str]:
-    """``espsim plant`` arguments of a run's plant process: it holds the car at the end, and
-    with an ECU it starts on the ECU's first brake request."""
-    return [
-        "plant",
-        "--scenario",
-        scenario,
-        "--vehicle",
-        vehicle,
-        *(["--mu", repr(mu)] if mu is not None else []),
-        "--seed",
-        str(seed),
-        "--duration",
-        repr(duration),
-        *(["--truth", str(truth)] if truth is not None else []),
-        *(["--summary", str(summary)] if summary is not None else []),
-        "--hold",
-        *(["--start-on", "ESP_BrakeRequest"] if esp else []),
-        *bus_arguments(bus),
-    ]
+def _stop_all(children: list[Child], log_path: Path | None) -> None:
+    """Stop every child still in ``children``, the last started first (idempotent)."""
+    while children:
+        child = children.pop()
+        child.stop()
+        with contextlib.suppress(OSError):  # a full disk: the run's own error says so
+            child.keep_stderr(log_path)
 
 
-def ecu_arguments(
-    calibration: str,
-    bus: dict[str, Any],
-    *,
-    off: bool = False,
-    summary: Path | None = None,
-    ecu: str = DEFAULT_ECU,
-    fmu: EcuFmu | None = None,
-) -> list[str]:
-    """``espsim ecu`` arguments of a run's ECU process."""
-    return [
-        "ecu",
-        "--calibration",
-        calibration,
-        *(["--ecu", ecu] if ecu != DEFAULT_ECU else []),
-        *(
-            ["--ecu-fmu", str(fmu.fmu.resolve()), "--fmu-map", str(fmu.map.resolve())]
-            if fmu is not None
-            else []
-        ),
-        *(["--off"] if off else []),
-        *(["--summary", str(summary)] if summary is not None else []),
-        *bus_arguments(bus),
-    ]
+def run_processes(
+    cfg: RunConfig, bus: dict[str, Any] | None, signals: StopSignals | None = None
+) -> RunResult:
+    """Bus server (unless ``bus`` is given), ECU and plant as processes, in real time.
 
-
-def bus_arguments(config: dict[str, Any]) -> list[str]:
-    """python-can settings as the ``-i/-c/-b/--bus-kwargs`` arguments of a child."""
-    args: list[str] = []
-    rest = dict(config)
-    if "interface" in rest:
-        args += ["-i", str(rest.pop("interface"))]
-    if "channel" in rest:
-        args += ["-c", str(rest.pop("channel"))]
-    if "bitrate" in rest:
-        args += ["-b", str(rest.pop("bitrate"))]
-    if rest.pop("fd", False):
-        args.append("--fd")
-    if "data_bitrate" in rest:
-        args += ["--data-bitrate", str(rest.pop("data_bitrate"))]
-    if rest:
-        args += ["--bus-kwargs", *(f"{k}={v}" for k, v in rest.items())]
-    return args
-
-
-@contextlib.contextmanager
-def _recording(
-    config: dict[str, Any], trace: Trace, writer: can.Listener | None
-) -> Iterator[threading.Event]:
-    bus = can.Bus(**config)
-    recorder = Recorder(bus, trace, writer)
-    stop = threading.Event()
-    thread = threading.Thread(
-        target=recorder.record_until, args=(stop,), name="espsim-recorder", daemon=True
-    )
-    thread.start()
-    try:
-        yield stop
-    finally:
-        stop.set()
-        thread.join(timeout=2.0)
-        bus.shutdown()
-
-
-def _replay(path: Path, trace: Trace, writer: can.Listener | None) -> None:
-    """The bus server's recording (candump log) into the trace and the user's log."""
-    for msg in can.LogReader(str(path)):
-        trace.on_frame(msg, msg.timestamp)
-        if writer is not None:
-            writer.on_message_received(msg)
-
-
-def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
-    """Bus server (unless ``bus`` is given), ECU and plant as processes, in real time."""
+    With ``signals`` (installed by the caller) a stop signal ends the run early, as if the
+    plant had finished: the children are stopped in order and the result says which signal
+    (:attr:`RunResult.interrupted`). A log that cannot be written stops the run as well
+    (:attr:`RunResult.error`). Either way the frames recorded so far are kept.
+    """
+    signals = signals or StopSignals()
     codec = Codec()
     trace = Trace(codec)
     children: list[Child] = []
     in_server = bus is None  # our own bus server records: no recording client in this process
+    ecu: Child | None = None
+    external = False
+    errors: list[str] = []
+    start = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="espsim-run-") as tmp:
         work = Path(tmp)
         recorded = work / "bus.log"
         writer = open_log(cfg.log_path)
         try:
-            if bus is None:
-                channel = f"espsim-{os.getpid()}"
-                record = ["--record", str(recorded), "--record-channel", channel]
-                server = Child("bus", ["bus", "--port", "0", *record], work)
-                children.append(server)
-                line = server.wait_line("espsim bus listening on ")
-                host, port = line.split(" on ", 1)[1].split(",")[0].rsplit(":", 1)
-                bus = {
-                    "interface": "socketcand",
-                    "channel": channel,
-                    "host": host,
-                    "port": int(port),
-                }
-            bus = low_latency(bus)
-            recording = contextlib.nullcontext() if in_server else _recording(bus, trace, writer)
-            with recording:
-                plant = Child(
-                    "plant",
-                    plant_arguments(
-                        cfg.scenario_source,
-                        cfg.vehicle_source,
-                        bus,
-                        seed=cfg.seed,
-                        duration=cfg.duration,
-                        mu=cfg.vehicle.road.mu,
-                        esp=cfg.esp,
-                        truth=work / "truth.npz",
-                        summary=work / "plant.json",
-                    ),
-                    work,
-                )
-                children.append(plant)
-                plant.wait_line("espsim plant ready")
-                ecu: Child | None = None
-                external = cfg.esp and (cfg.ecu_command is not None or cfg.ecu == EXTERNAL_ECU)
-                if external:  # the user's ECU (espsim.hil.loop.external)
-                    from espsim.hil.loop.external import start_external
-
-                    ecu = start_external(cfg, plant, children, bus, work)
-                elif cfg.esp:  # the plant starts its scenario on the ECU's first brake request
-                    ecu = Child(
-                        "ecu",
-                        ecu_arguments(
-                            cfg.calibration_source,
+            with contextlib.ExitStack() as stack:
+                stack.callback(_stop_all, children, cfg.log_path)
+                with signals.armed():
+                    if bus is None:
+                        bus = _start_server(children, work, recorded)
+                bus = low_latency(bus)
+                recorder = None if in_server else stack.enter_context(recording(bus, trace, writer))
+                stack.callback(_stop_all, children, cfg.log_path)  # before the recorder stops
+                with signals.armed():
+                    plant = Child(
+                        "plant",
+                        plant_arguments(
+                            cfg.scenario_source,
+                            cfg.vehicle_source,
                             bus,
-                            summary=work / "ecu.json",
-                            ecu=cfg.ecu_name,
-                            fmu=cfg.ecu_fmu,
+                            seed=cfg.seed,
+                            duration=cfg.duration,
+                            mu=cfg.vehicle.road.mu,
+                            esp=cfg.esp,
+                            truth=work / "truth.npz",
+                            summary=work / "plant.json",
                         ),
                         work,
-                        env=plugin_environment(cfg.ecu_name),
                     )
-                    children.append(ecu)
-                    ecu.wait_line("espsim ecu ready")
-                start = time.monotonic()
-                done = plant.line_waiter("espsim plant done")
-                deadline = start + cfg.duration + 60.0
-                while not done.is_set():
-                    for child in children:
-                        if child.proc.poll() is not None:
-                            raise child.died()
-                    if time.monotonic() > deadline:
-                        raise ChildDiedError(
-                            f"the plant did not finish {cfg.duration:g} s of "
-                            f"simulation within {cfg.duration + 60:g} s"
+                    children.append(plant)
+                    plant.wait_line("espsim plant ready")
+                    external = cfg.esp and (cfg.ecu_command is not None or cfg.ecu == EXTERNAL_ECU)
+                    if external:  # the user's ECU (espsim.hil.loop.external)
+                        from espsim.hil.loop.external import start_external
+
+                        ecu = start_external(cfg, plant, children, bus, work)
+                    elif cfg.esp:  # the plant starts its scenario on the ECU's first request
+                        ecu = Child(
+                            "ecu",
+                            ecu_arguments(
+                                cfg.calibration_source,
+                                bus,
+                                summary=work / "ecu.json",
+                                ecu=cfg.ecu_name,
+                                fmu=cfg.ecu_fmu,
+                            ),
+                            work,
+                            env=plugin_environment(cfg.ecu_name),
                         )
-                    time.sleep(0.005)
+                        children.append(ecu)
+                        ecu.wait_line("espsim ecu ready")
+                    start = time.monotonic()
+                    _supervise(cfg, children, plant, recorder)
                 wall = time.monotonic() - start
                 if ecu is not None:  # the ECU stops first, while the car is still on the bus
                     code = ecu.stop()
@@ -357,17 +266,26 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
                 time.sleep(0.05)  # the last frames in flight
                 if plant.stop() != 0:
                     raise plant.died()
+        except RunInterrupted:
+            pass  # signals.signum says which
+        except LogWriteError as exc:
+            errors.append(str(exc))
         finally:
-            for child in reversed(children):
-                child.stop()
-                child.keep_stderr(cfg.log_path)
             if in_server and recorded.exists():  # also after a failure: the frames until then
-                _replay(recorded, trace, writer)
-            if writer is not None:
-                writer.stop()
+                errors.append(replay(recorded, trace, writer) or "")
+            errors.append(close_log(writer) or "")
+        wall = time.monotonic() - start
+        error = next((e for e in errors if e), None)
+        if error is not None and not error.startswith(f"{cfg.log_path}:"):
+            error = f"{cfg.log_path}: {error}"
+        if not (work / "plant.json").exists():  # stopped before the plant was up: no result
+            if signals.signum is not None:
+                raise RunInterrupted(signals.signum)
+            raise LogWriteError(error or "the run stopped before the plant started")
         bus_stats = _final_stats(work / "bus.stderr.txt")
         plant_summary = json.loads((work / "plant.json").read_text())
-        ecu_summary = json.loads((work / "ecu.json").read_text()) if ecu and not external else None
+        ecu_json = work / "ecu.json"
+        ecu_summary = json.loads(ecu_json.read_text()) if ecu_json.exists() else None
         truth = TruthTrace.load(work / "truth.npz")
     result = RunResult(
         "realtime",
@@ -378,9 +296,43 @@ def run_processes(cfg: RunConfig, bus: dict[str, Any] | None) -> RunResult:
         wall,
         float(plant_summary.get("simulated_s", 0.0)),
         bus=bus_stats,
+        interrupted=signals.name,
+        error=error,
     )
     result.evaluation = cfg.scenario.evaluate(trace, truth, cfg.vehicle)
     return result
+
+
+def _start_server(children: list[Child], work: Path, recorded: Path) -> dict[str, Any]:
+    """The run's own bus server, recording its channel to ``recorded``; its bus settings."""
+    channel = f"espsim-{os.getpid()}"
+    record = ["--record", str(recorded), "--record-channel", channel]
+    server = Child("bus", ["bus", "--port", "0", *record], work)
+    children.append(server)
+    line = server.wait_line("espsim bus listening on ")
+    host, port = line.split(" on ", 1)[1].split(",")[0].rsplit(":", 1)
+    return {"interface": "socketcand", "channel": channel, "host": host, "port": int(port)}
+
+
+def _supervise(
+    cfg: RunConfig, children: list[Child], plant: Child, recorder: Recorder | None
+) -> None:
+    """Until the plant says it is done; a child that dies, a plant that does not finish in
+    time or a recorder that cannot write the log any more is an error."""
+    done = plant.line_waiter("espsim plant done")
+    deadline = time.monotonic() + cfg.duration + 60.0
+    while not done.is_set():
+        for child in children:
+            if child.proc.poll() is not None:
+                raise child.died()
+        if recorder is not None and recorder.write_error is not None:
+            raise LogWriteError(f"{cfg.log_path}: {recorder.write_error}")
+        if time.monotonic() > deadline:
+            raise ChildDiedError(
+                f"the plant did not finish {cfg.duration:g} s of "
+                f"simulation within {cfg.duration + 60:g} s"
+            )
+        time.sleep(0.005)
 
 
 def _final_stats(path: Path) -> dict[str, Any] | None:

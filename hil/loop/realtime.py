@@ -12,6 +12,7 @@ from typing import Any, Protocol
 
 import can
 
+from espsim.hil.bus.liveness import BusWatch
 from espsim.hil.bus.opening import OneWrite
 from espsim.hil.loop.clock import RealTimeClock
 from espsim.hil.loop.lockstep import Node
@@ -63,6 +64,7 @@ def run_realtime(
     wake_on: tuple[can.BusABC, FrameTaker] | None = None,
     spin: bool = True,
     bus: can.BusABC | None = None,
+    watch: can.BusABC | None = None,
 ) -> float:
     """Poll ``nodes`` every ``tick_s`` of ``clock`` until ``until_s`` (clock time) or ``stop``;
     returns the clock time. Late ticks are not repeated: the nodes catch up from the clock.
@@ -80,6 +82,10 @@ def run_realtime(
     (:class:`~espsim.hil.bus.opening.OneWrite`): the ECU's status frames then leave with its brake
     request instead of after the bus server has handled it. (Not for the plant: its IMU frame, which
     starts the ECU's task, would then wait for the other sensor frames.)
+
+    With ``watch`` the loop ends with :class:`~espsim.hil.bus.liveness.BusLostError` when that
+    bus goes away (the server closed the connection; a send that fails on a broken
+    connection), checked before every poll.
     """
     gc.collect()
     gc.freeze()  # what exists now is never scanned again: shorter collector pauses
@@ -89,15 +95,23 @@ def run_realtime(
     batch = OneWrite(bus) if bus is not None else None
     if batch is not None and not batch.active:
         batch = None
+    watcher = BusWatch(watch) if watch is not None else None
     while not stop.is_set():
         now = clock.now()
         if until_s is not None and now >= until_s:
             break
         if batch is not None:
             batch.begin()
+        if watcher is not None:
+            watcher.check(now)
         try:
             for node in nodes:
                 node.poll(now)
+        except (ConnectionError, can.CanError) as exc:  # a send or receive on a lost bus
+            gone = watcher.explain(exc) if watcher is not None else None
+            if gone is None:
+                raise
+            raise gone from None
         finally:
             if batch is not None:
                 batch.end()

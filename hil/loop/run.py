@@ -8,8 +8,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from espsim.hil.loop.interrupt import RunInterrupted, StopSignals
 from espsim.hil.loop.rig import LockstepRig, Setup
-from espsim.hil.report.recorder import open_log
+from espsim.hil.report.recorder import close_log, open_log
 from espsim.hil.report.trace import Trace, TruthTrace
 
 
@@ -63,19 +64,39 @@ class RunResult:
     """The bus server's counts (process runs on the built-in server)."""
     ecu_cycle_times_s: list[float] = field(default_factory=list)
     """Every ECU cycle's compute time (lockstep runs)."""
+    interrupted: str | None = None
+    """The signal that stopped the run early (``SIGTERM``, ...), None if none did."""
+    error: str | None = None
+    """What stopped the run or spoiled its output (the log could not be written), if so."""
 
 
-def run_lockstep(cfg: RunConfig) -> RunResult:
-    """Plant, ECU (unless ``esp`` is off) and a recorder in one process, stepped at 1 ms."""
+def run_lockstep(cfg: RunConfig, signals: StopSignals | None = None) -> RunResult:
+    """Plant, ECU (unless ``esp`` is off) and a recorder in one process, stepped at 1 ms.
+
+    With ``signals`` (installed by the caller) a stop signal ends the run where it is; a log
+    that cannot be written (a full disk) ends it at the next step. The result says which
+    (:attr:`RunResult.interrupted`, :attr:`RunResult.error`)."""
+    signals = signals or StopSignals()
     writer = open_log(cfg.log_path)
+    error = None
     try:
         with LockstepRig(cfg, bus=cfg.bus, writer=writer) as rig:
+            recorder = rig.recorder
             start = time.perf_counter()
-            rig.run(cfg.duration)
+            try:
+                with signals.armed():
+                    if writer is None or recorder is None:
+                        rig.run(cfg.duration)
+                    else:  # stop when the log cannot be written
+                        failed = lambda _: recorder.write_error is not None  # noqa: E731
+                        rig.runner.run(cfg.duration, until=failed)
+            except RunInterrupted:
+                pass  # signals.signum says which
             wall = time.perf_counter() - start
+            if recorder is not None:
+                error = recorder.write_error
     finally:
-        if writer is not None:
-            writer.stop()
+        error = close_log(writer) if error is None else error
     result = RunResult(
         "lockstep",
         rig.trace,
@@ -85,6 +106,8 @@ def run_lockstep(cfg: RunConfig) -> RunResult:
         wall,
         rig.sim.t,
         ecu_cycle_times_s=list(rig.ecu.cycle_times_s),
+        interrupted=signals.name,
+        error=None if error is None else f"{cfg.log_path}: {error}",
     )
     result.evaluation = cfg.scenario.evaluate(rig.trace, rig.truth, cfg.vehicle)
     return result

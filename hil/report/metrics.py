@@ -32,11 +32,19 @@ class CycleStats(TypedDict):
     max: float | None
 
 
-class EcuReport(TypedDict):
+class _EcuReport(TypedDict):
     deadline_overruns: int | None
     cycle_ms: CycleStats | None
     dtcs: list[dict[str, Any]]
     fault: str | None
+
+
+class EcuReport(_EcuReport, total=False):
+    """The ECU's timing, DTCs and fault; with an espsim ECU also the cycles that never ran (a
+    stalled process: ``missed_cycles``) and the longest time between two cycle starts (ms)."""
+
+    missed_cycles: int
+    longest_gap_ms: float
 
 
 class _RunReport(TypedDict):
@@ -69,6 +77,10 @@ class RunReport(_RunReport, total=False):
     log: str
     report: str
     metrics_file: str
+    interrupted: str
+    """The signal that stopped the run early (``SIGTERM``, ...)."""
+    error: str
+    """What failed: the log or the report could not be written (a full disk, ...)."""
 
 
 def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
@@ -86,6 +98,15 @@ def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
         entry["missing"] = max(0, entry["sent"] - entry["received"])
         frames[name] = cast(FrameCounts, entry)
     ecu = result.ecu or {}
+    ecu_report: EcuReport = {
+        "deadline_overruns": ecu.get("deadline_overruns"),
+        "cycle_ms": ecu.get("cycle_ms"),
+        "dtcs": ecu.get("dtcs", []),
+        "fault": ecu.get("fault"),
+    }
+    if "missed_cycles" in ecu:
+        ecu_report["missed_cycles"] = ecu["missed_cycles"]
+        ecu_report["longest_gap_ms"] = ecu["longest_gap_ms"]
     evaluation = dict(result.evaluation)
     verdict = evaluation.pop("verdict", None)
     return {
@@ -101,12 +122,7 @@ def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
         "metrics": _finite(evaluation),
         "verdict": verdict,
         "frames": frames,
-        "ecu": {
-            "deadline_overruns": ecu.get("deadline_overruns"),
-            "cycle_ms": ecu.get("cycle_ms"),
-            "dtcs": ecu.get("dtcs", []),
-            "fault": ecu.get("fault"),
-        },
+        "ecu": ecu_report,
         "hcu_releases": result.plant.get("hcu_releases", []),
         "bus": result.bus,
         "wall_time_s": result.wall_s,
