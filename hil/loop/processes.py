@@ -34,7 +34,7 @@ from espsim.hil.loop.child_args import plant_arguments as plant_arguments
 from espsim.hil.loop.environment import plugin_environment
 from espsim.hil.loop.interrupt import RunInterrupted, StopSignals
 from espsim.hil.loop.rig import EXTERNAL_ECU
-from espsim.hil.loop.run import RunConfig, RunResult
+from espsim.hil.loop.run import RunConfig, RunResult, evaluate
 from espsim.hil.report.recorder import (
     LogWriteError,
     Recorder,
@@ -299,7 +299,7 @@ def run_processes(
         interrupted=signals.name,
         error=error,
     )
-    result.evaluation = cfg.scenario.evaluate(trace, truth, cfg.vehicle)
+    result.evaluation = evaluate(cfg, result)
     return result
 
 

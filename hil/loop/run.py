@@ -109,5 +109,17 @@ def run_lockstep(cfg: RunConfig, signals: StopSignals | None = None) -> RunResul
         interrupted=signals.name,
         error=None if error is None else f"{cfg.log_path}: {error}",
     )
-    result.evaluation = cfg.scenario.evaluate(rig.trace, rig.truth, cfg.vehicle)
+    result.evaluation = evaluate(cfg, result)
     return result
+
+
+def evaluate(cfg: RunConfig, result: RunResult) -> dict[str, Any]:
+    """The scenario's metrics of ``result``. A run stopped early (a signal, a write failure)
+    may be too short to evaluate (no steering yet, no IMU frame): then it has none (and no
+    verdict); a complete run that cannot be evaluated is an error."""
+    try:
+        return cfg.scenario.evaluate(result.trace, result.truth, cfg.vehicle)
+    except (ValueError, IndexError, ZeroDivisionError):
+        if result.interrupted is None and result.error is None:
+            raise
+        return {}

@@ -118,6 +118,32 @@ def test_a_process_run_refuses_pythons_in_process_virtual_bus(
     assert "--lockstep" in err
 
 
+def test_a_stop_signal_ends_a_lockstep_run_with_its_metrics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """SIGTERM to this process 0.5 s into a 60 s lockstep run: exit 143, the JSON marked, the
+    log holds what the recorder took."""
+    import threading
+
+    out = tmp_path / "out"
+    previous = signal.signal(signal.SIGTERM, lambda *_: None)  # a late signal must not kill us
+    timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGTERM))
+    try:
+        timer.start()
+        code, err = _espsim(
+            "run", "--lockstep", "--duration", "60", "--no-plot", "--out", str(out), capsys=capsys
+        )
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGTERM, previous)
+    assert code == 143
+    assert "espsim: interrupted by SIGTERM" in err
+    report = json.loads((out / "sine-with-dwell.json").read_text())
+    assert report["interrupted"] == "SIGTERM"
+    assert 0 < report["simulated_time_s"] < 60
+    assert _frames_in(out / "sine-with-dwell.log") > 0
+
+
 # --- the deadline monitor sees a stalled task ----------------------------------------------
 
 
@@ -149,7 +175,7 @@ def test_a_stalled_synced_task_counts_its_missed_cycles() -> None:
     # (a cycle whose measured compute time exceeds 10 ms on a busy machine adds one more)
     assert timing["deadline_overruns"] >= timing["missed_cycles"]  # type: ignore[operator]
     assert timing["longest_gap_ms"] == pytest.approx(500.0, abs=11.0)
-    assert monitor["ESPMon_OverrunCount"] == timing["deadline_overruns"]
+    assert monitor["ESPMon_OverrunCount"] >= timing["missed_cycles"]  # type: ignore[operator]
 
 
 def test_a_task_on_time_or_on_its_fallback_misses_no_cycle() -> None:

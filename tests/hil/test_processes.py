@@ -250,7 +250,7 @@ def test_ctrl_c_stops_everything(tmp_path: Path) -> None:
         _wait_until_the_ecu_sends(next(k for k in kids if " ecu " in command_line(k)))
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
         _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 130
+    assert proc.returncode == 130, err
     assert "interrupted" in err
     _wait_until_gone(kids)
     assert [k for k in kids if _alive(k)] == []
