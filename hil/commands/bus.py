@@ -81,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
     server = BusServer(
         args.host, args.port, bitrate=args.bitrate, error_rate=args.error_rate, seed=args.seed
     )
+    done = stop_on_signals()
     tap = None
     if args.record is not None:
         from espsim.hil.bus.tap import FrameTap
@@ -88,14 +89,13 @@ def run(args: argparse.Namespace) -> int:
 
         writer = open_log(args.record)
         assert writer is not None
-        tap = FrameTap(args.record_channel, writer)
+        tap = FrameTap(args.record_channel, writer, on_failure=done.set)  # a full disk: stop
         server.taps.append(tap)
     print(
         f"espsim bus listening on {server.host}:{server.port}"
         + (f", bus model at {args.bitrate} bit/s" if args.bitrate else ""),
         flush=True,
     )
-    done = stop_on_signals()
     server.start()
     try:
         while not done.wait(args.stats_interval or 3600.0):
@@ -108,4 +108,7 @@ def run(args: argparse.Namespace) -> int:
             tap.stop()
             stats["recorded_frames"] = tap.frames
         print(json.dumps({"final": stats}), file=sys.stderr, flush=True)
+    if tap is not None and tap.error is not None:
+        print(f"espsim: error: --record {args.record}: {tap.error}", file=sys.stderr)
+        return 1
     return 0

@@ -205,6 +205,7 @@ def run_processes(
     external = False
     errors: list[str] = []
     start = time.monotonic()
+    wall: float | None = None
     with tempfile.TemporaryDirectory(prefix="espsim-run-") as tmp:
         work = Path(tmp)
         recorded = work / "bus.log"
@@ -274,7 +275,8 @@ def run_processes(
             if in_server and recorded.exists():  # also after a failure: the frames until then
                 errors.append(replay(recorded, trace, writer) or "")
             errors.append(close_log(writer) or "")
-        wall = time.monotonic() - start
+        if wall is None:  # stopped early: until then
+            wall = time.monotonic() - start
         error = next((e for e in errors if e), None)
         if error is not None and not error.startswith(f"{cfg.log_path}:"):
             error = f"{cfg.log_path}: {error}"

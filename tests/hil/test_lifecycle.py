@@ -457,3 +457,61 @@ def test_a_stopped_ecu_process_shows_as_missed_cycles(tmp_path: Path) -> None:
                 flags.append(rx["ESP_Monitor"].values["ESPMon_Overrun"])
     assert max(counts) >= ecu_report["missed_cycles"]
     assert 1 in flags
+
+
+@pytest.mark.processes
+@pytest.mark.realtime
+def test_a_full_disk_under_the_log_stops_a_real_time_run(
+    tmp_path: Path, bus_server: tuple[subprocess.Popen[str], list[str]]
+) -> None:
+    """On a given bus ``espsim run`` records in a thread of its own: its log on /dev/full
+    (ENOSPC at the first flush) stops the 20 s run at once, exit 1, the metrics written with
+    nothing missing from the trace."""
+    _, bus_args = bus_server
+    log = tmp_path / "run.log"
+    log.symlink_to("/dev/full")
+    proc, temp = _start_run(tmp_path, *bus_args, "--log", str(log))
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    assert f"espsim: error: {log}: cannot write the log: No space left on device" in err
+    report = json.loads(out)
+    assert "No space left on device" in report["error"]
+    assert report["simulated_time_s"] < 10
+    assert report["frames"]["ESP_BrakeRequest"]["missing"] == 0
+    assert list(temp.iterdir()) == []
+
+
+@pytest.mark.processes
+def test_a_full_disk_under_the_recording_stops_the_bus_server(tmp_path: Path) -> None:
+    """``espsim bus --record`` on /dev/full: at the first failed flush the server stops with
+    exit 1 and a message (in ``espsim run`` the run then stops, naming the bus process)."""
+    record = tmp_path / "bus.log"
+    record.symlink_to("/dev/full")
+    server = subprocess.Popen(
+        [*ESPSIM, "bus", "--port", "0", "--record", str(record)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert server.stdout is not None
+        port = int(server.stdout.readline().strip().rsplit(":", 1)[1])
+        frame = can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False)
+        with can.Bus(interface="socketcand", channel="vcan0", host="127.0.0.1", port=port) as bus:
+            sent = 0
+            while server.poll() is None and sent < 100_000:  # 8 KB of log: a few hundred
+                try:
+                    bus.send(frame)
+                except ConnectionError:  # the server has gone
+                    break
+                sent += 1
+                time.sleep(0.0005 if sent % 50 == 0 else 0.0)
+        _, err = server.communicate(timeout=30)
+    finally:
+        if server.poll() is None:
+            server.kill()
+            server.wait()
+    assert server.returncode == 1, err
+    expected = f"espsim: error: --record {record}: cannot write the recording: No space left"
+    assert err.strip().splitlines()[-1].startswith(expected), err
+    assert sent < 100_000
