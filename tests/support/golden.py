@@ -103,8 +103,8 @@ def digest(scenario: str, vehicle: str, calibration: str, esp: bool, bus: str, s
         report.pop(key, None)
     report["ecu"].pop("cycle_ms", None)  # measured compute time
     report["ecu"].pop("deadline_overruns", None)  # from measured compute time
-    for key in ("missed_cycles", "longest_gap_ms"):  # a stalled task (wall clock; issue 17)
-        report["ecu"].pop(key, None)  # type: ignore[misc]
+    report["ecu"].pop("missed_cycles", None)  # a stalled task: the wall clock (issue 17)
+    report["ecu"].pop("longest_gap_ms", None)
     return {
         "run": [scenario, vehicle, calibration, esp, bus, seed],
         "frames": len(lines),
