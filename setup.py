@@ -30,6 +30,7 @@ COMPILED = [
     # the codec: every frame
     "dbc/codec.py",
     "dbc/e2e.py",
+    "dbc/e2e_sm.py",
     "dbc/errors.py",
     "dbc/network.py",
     "dbc/raw.py",

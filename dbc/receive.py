@@ -4,11 +4,24 @@
 Time is always passed in (``now``, seconds on any monotonic clock the caller chooses); nothing
 here reads a wall clock, so a test can step time exactly. A frame that fails a check is counted
 and its data discarded; :meth:`Receiver.receive` never raises for any frame content.
+
+E2E (AUTOSAR profile 2, :mod:`espsim.dbc.e2e`): every frame of a protected message is one
+``E2E_P02Check`` with new data, and its result one step of the message's E2E state machine
+(``E2E_SMCheck``, :mod:`espsim.dbc.e2e_sm`). The check without new data (NONEWDATA) comes from
+the receive cycle: :meth:`Receiver.update` runs one for every cycle time of the message
+(``GenMsgCycleTime``) that passed without a frame, the first 1.5 cycle times after the last
+check (so a frame up to half a cycle late is no NONEWDATA), then one per cycle time, at most
+:data:`MAX_NO_NEW_DATA_CHECKS` per call. An ECU calls ``update(now)`` at the start of each
+10 ms cycle, so its checks run as AUTOSAR's once per receive cycle, frames counted when they
+arrive rather than sampled. A message's data may be used (:attr:`MessageState.usable`) only
+while its state machine is VALID and its last frame was OK or OKSOMELOST: never in NODATA,
+INIT or INVALID, and not from an INITIAL or SYNC frame (valid, but not yet trusted).
 """
 
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import cast
@@ -16,9 +29,16 @@ from typing import cast
 import can
 from cantools.database.errors import DecodeError
 
-from espsim.dbc.e2e import COUNTER_BYTE, COUNTER_MASK, CounterCheck
+from espsim.dbc.e2e import COUNTER_BYTE, COUNTER_MASK, P02CheckState, P02Status
+from espsim.dbc.e2e_sm import PROFILE_STATUS, ProfileStatus, SmCheckState, SmState
 from espsim.dbc.errors import UnknownMessageError
 from espsim.dbc.spec import MessageSpec, Network
+
+NO_NEW_DATA_SLACK = 1.5
+"""Cycle times after the last check before the first check without new data."""
+MAX_NO_NEW_DATA_CHECKS = 16
+"""Checks without new data one :meth:`Receiver.update` runs at most (after a long pause; the
+profile's counters saturate at 15 and the window is full of NONEWDATA by then)."""
 
 
 class MessageStatus(enum.Enum):
@@ -29,14 +49,24 @@ class MessageStatus(enum.Enum):
     OK = "ok"
     """Last frame passed every check; counter advanced by one."""
     LOST_FRAMES = "lost frames"
-    """Last frame passed, but its counter jumped by 2..MaxDeltaCounter: data used, loss counted."""
+    """Last frame passed, but its counter jumped by 2..MaxDeltaCounter (OKSOMELOST): data
+    used, loss counted."""
+    INITIAL = "initial"
+    """First valid frame (E2E INITIAL): values kept, not yet usable (no sequence checked)."""
+    SYNC = "sync"
+    """Valid frame in sequence while resynchronising (E2E SYNC, SyncCounterInit frames after
+    a wrong sequence or too many checks without new data): values kept, not usable."""
+    NO_NEW_DATA = "no new data"
+    """Counts checks without a new frame (E2E NONEWDATA, from :meth:`Receiver.update`); never
+    a message's status (the last frame's verdict stays)."""
     TIMEOUT = "timeout"
     """No frame of this message for longer than its timeout."""
     WRONG_CRC = "wrong crc"
     WRONG_DLC = "wrong dlc"
     REPEATED = "repeated counter"
     WRONG_SEQUENCE = "wrong sequence"
-    """Counter jumped beyond MaxDeltaCounter: data discarded, counter resynchronised."""
+    """Counter jumped beyond MaxDeltaCounter: data discarded (resynchronised on this frame
+    when SyncCounterInit > 0)."""
     OUT_OF_RANGE = "out of range"
     """Frame authentic and in sequence, but a signal decodes outside its DBC range."""
 
@@ -44,22 +74,32 @@ class MessageStatus(enum.Enum):
 
     @property
     def usable(self) -> bool:
-        """True when the message's last values may be used."""
-        return self in _USABLE
+        """True for a frame that passed every check, its values taken (OK, LOST_FRAMES,
+        INITIAL, SYNC). Whether a *message* may be used is :attr:`MessageState.usable`."""
+        return self in _ACCEPTED
+
+    @property
+    def trusted(self) -> bool:
+        """True for a frame whose values control may use (OK, LOST_FRAMES), in state VALID."""
+        return self in _TRUSTED
 
 
-_USABLE = frozenset({MessageStatus.OK, MessageStatus.LOST_FRAMES})
-_SYNCED = frozenset(
-    {
-        MessageStatus.OK,
-        MessageStatus.LOST_FRAMES,
-        MessageStatus.REPEATED,
-        MessageStatus.WRONG_SEQUENCE,
-        MessageStatus.OUT_OF_RANGE,
-        MessageStatus.WRONG_CRC,
-        MessageStatus.WRONG_DLC,
-    }
-)
+_TRUSTED = frozenset({MessageStatus.OK, MessageStatus.LOST_FRAMES})
+_ACCEPTED = _TRUSTED | {MessageStatus.INITIAL, MessageStatus.SYNC}
+_VERDICT = {
+    P02Status.OK: MessageStatus.OK,
+    P02Status.OKSOMELOST: MessageStatus.LOST_FRAMES,
+    P02Status.INITIAL: MessageStatus.INITIAL,
+    P02Status.SYNC: MessageStatus.SYNC,
+    P02Status.WRONGCRC: MessageStatus.WRONG_CRC,
+    P02Status.REPEATED: MessageStatus.REPEATED,
+    P02Status.WRONGSEQUENCE: MessageStatus.WRONG_SEQUENCE,
+    P02Status.NONEWDATA: MessageStatus.NO_NEW_DATA,
+}
+_RESULT: dict[P02Status, tuple[ProfileStatus, MessageStatus]] = {
+    result: (PROFILE_STATUS[result], verdict) for result, verdict in _VERDICT.items()
+}
+"""Per profile 2 result: what the state machine counts and the frame's verdict."""
 
 
 def _zero_counts() -> dict[MessageStatus, int]:
@@ -84,7 +124,18 @@ class MessageState:
     lost_frames: int = 0
     """Frames inferred lost from counter jumps."""
     counts: dict[MessageStatus, int] = field(default_factory=_zero_counts)
-    """Frames per verdict; TIMEOUT counts timeout events."""
+    """Frames per verdict; TIMEOUT counts timeout events, NO_NEW_DATA checks without data."""
+    p02: P02CheckState | None = None
+    """The profile 2 check's state (None without E2E)."""
+    sm: SmCheckState | None = None
+    """The E2E state machine's state (None without E2E)."""
+    check_time: float | None = None
+    """``now`` of the last E2E check (a frame, or a cycle without one)."""
+    sm_entries: dict[SmState, int] = field(default_factory=dict)
+    """How often the state machine entered each state."""
+    no_new_data_after_s: float = math.inf
+    """Seconds after the last check before the first check without new data (E2E and
+    cyclic messages: 1.5 cycle times)."""
 
     @property
     def name(self) -> str:
@@ -92,8 +143,18 @@ class MessageState:
 
     @property
     def usable(self) -> bool:
-        """True while the status allows the values to be used."""
-        return self.status in _USABLE
+        """True while the values may be used: the last frame OK or LOST_FRAMES (so not timed
+        out) and, with E2E, the state machine VALID."""
+        if self.status not in _TRUSTED:
+            return False
+        sm = self.sm
+        return sm is None or sm.state is SmState.VALID
+
+    @property
+    def e2e_state(self) -> SmState | None:
+        """The E2E state machine's state (None without E2E)."""
+        sm = self.sm
+        return None if sm is None else sm.state
 
     def age(self, now: float) -> float | None:
         """Seconds since the last accepted frame, or None before the first."""
@@ -120,6 +181,11 @@ class Receiver:
         self._by_id: dict[int, MessageState] = {}
         for spec in network.messages:
             state = MessageState(spec, overrides.get(spec.name, spec.default_timeout_s))
+            if spec.e2e is not None and spec.e2e_sm is not None:
+                state.p02 = P02CheckState()
+                state.sm = SmCheckState(spec.e2e_sm)
+                if spec.cycle_time_s is not None:
+                    state.no_new_data_after_s = NO_NEW_DATA_SLACK * spec.cycle_time_s
             self._states[spec.name] = state
             self._by_id[spec.frame_id] = state
         self.unknown_frames: dict[int, int] = {}
@@ -169,25 +235,30 @@ class Receiver:
 
     def _check(self, state: MessageState, data: bytearray, dlc: int, now: float) -> MessageStatus:
         spec = state.spec
-        previous = state.status
         state.last_frame_time = now
-        if dlc != spec.length or len(data) != spec.length:
-            return self._reject(state, MessageStatus.WRONG_DLC)
         e2e = spec.e2e
-        lost = 0  # frames the counter says were lost before this one
-        if e2e is not None:
-            if e2e.crc(data) != data[0]:
-                return self._reject(state, MessageStatus.WRONG_CRC)
-            counter = data[COUNTER_BYTE] & COUNTER_MASK
-            last = state.counter
-            state.counter = counter
-            if last is not None and previous in _SYNCED:
-                check, delta = e2e.check_counter(counter, last)
-                if check is CounterCheck.REPEATED:
-                    return self._reject(state, MessageStatus.REPEATED)
-                if check is CounterCheck.WRONG_SEQUENCE:
-                    return self._reject(state, MessageStatus.WRONG_SEQUENCE)
-                lost = delta - 1
+        p02 = state.p02
+        if dlc != spec.length or len(data) != spec.length:
+            if p02 is not None:  # the check refuses its input: E2E_P_ERROR
+                state.check_time = now
+                self._sm_step(state, ProfileStatus.ERROR)
+            return self._reject(state, MessageStatus.WRONG_DLC)
+        status = MessageStatus.OK
+        sm = state.sm
+        if e2e is not None and p02 is not None and sm is not None:
+            state.check_time = now
+            crc_ok = e2e.crc(data) == data[0]
+            result = p02.check_frame(e2e, crc_ok, data[COUNTER_BYTE] & COUNTER_MASK)
+            profile, status = _RESULT[result]
+            before = sm.state
+            config = spec.e2e_sm
+            if config is not None and sm.check(profile, config) is not before:
+                self._entered(state)
+            if status not in _ACCEPTED:
+                return self._reject(state, status)
+            if status is MessageStatus.LOST_FRAMES or status is MessageStatus.SYNC:
+                state.lost_frames += p02.lost_data
+            state.counter = p02.last_valid_counter
         try:  # raw values from cantools, scaled here as cantools scales (a third of its cost)
             raw = spec.cantools_message.decode_simple(data, False, False)  # type: ignore[arg-type]
         except (DecodeError, ValueError):  # cannot happen at the right length; never propagate
@@ -197,10 +268,6 @@ class Receiver:
             value = values[signal]
             if (value < low or value > high) and value not in named:
                 return self._reject(state, MessageStatus.OUT_OF_RANGE)
-        status = MessageStatus.OK
-        if lost:
-            status = MessageStatus.LOST_FRAMES
-            state.lost_frames += lost
         state.values = values
         state.timestamp = now
         state.status = status
@@ -213,26 +280,65 @@ class Receiver:
         state.counts[status] += 1
         return status
 
+    @staticmethod
+    def _sm_step(state: MessageState, result: ProfileStatus) -> None:
+        sm, config = state.sm, state.spec.e2e_sm
+        if sm is None or config is None:
+            return
+        before = sm.state
+        if sm.check(result, config) is not before:
+            Receiver._entered(state)
+
+    @staticmethod
+    def _entered(state: MessageState) -> None:
+        """Count the state machine's entry into its new state."""
+        sm = state.sm
+        if sm is not None:
+            state.sm_entries[sm.state] = state.sm_entries.get(sm.state, 0) + 1
+
     # -- time -------------------------------------------------------------------------------
     def update(self, now: float) -> list[MessageState]:
-        """Apply timeouts at ``now``; returns the messages that timed out just now.
+        """Apply timeouts and run the E2E checks without new data at ``now``; returns the
+        messages that timed out just now.
 
         A message times out when no frame with its ID arrived for more than its timeout.
-        The next frame after a timeout resynchronises the counter and counts as OK.
+        An E2E-protected message gets one NONEWDATA check per cycle time without a frame
+        (module docstring); after a pause, the profile 2 check decides how the next frames
+        count (a counter jump within the widened MaxDeltaCounter, then SYNC frames).
         """
         expired = []
         for state in self._states.values():
             timeout = state.timeout_s
+            last = state.last_frame_time
+            if last is None:
+                continue
+            check_time = state.check_time
+            if check_time is not None and now - check_time >= state.no_new_data_after_s:
+                self._no_new_data(state, now)
             if (
                 timeout is not None
-                and state.last_frame_time is not None
                 and state.status is not MessageStatus.TIMEOUT
-                and now - state.last_frame_time > timeout
+                and now - last > timeout
             ):
                 state.status = MessageStatus.TIMEOUT
                 state.counts[MessageStatus.TIMEOUT] += 1
                 expired.append(state)
         return expired
+
+    def _no_new_data(self, state: MessageState, now: float) -> None:
+        cycle = state.spec.cycle_time_s
+        p02, check_time, e2e = state.p02, state.check_time, state.spec.e2e
+        if cycle is None or p02 is None or check_time is None or e2e is None:
+            return
+        due = int((now - check_time) / cycle - NO_NEW_DATA_SLACK) + 1
+        if now - check_time < NO_NEW_DATA_SLACK * cycle or due <= 0:
+            return
+        state.check_time = check_time + due * cycle
+        p02.new_data_available = False
+        for _ in range(min(due, MAX_NO_NEW_DATA_CHECKS)):
+            self._sm_step(state, PROFILE_STATUS[p02.check(e2e, False, 0)])
+            state.counts[MessageStatus.NO_NEW_DATA] += 1
+        p02.new_data_available = True
 
     # -- reporting --------------------------------------------------------------------------
     def summary(self) -> dict[str, object]:
@@ -242,6 +348,7 @@ class Receiver:
                 "status": state.status.value,
                 "lost_frames": state.lost_frames,
                 **{status.value: n for status, n in state.counts.items() if n},
+                **_e2e_summary(state),
             }
             for state in self._states.values()
         }
@@ -251,3 +358,14 @@ class Receiver:
             "error_frames": self.error_frames,
             "remote_frames": self.remote_frames,
         }
+
+
+def _e2e_summary(state: MessageState) -> dict[str, object]:
+    """The E2E state machine's state and how often it entered INVALID (E2E messages only)."""
+    sm = state.sm
+    if sm is None:
+        return {}
+    return {
+        "e2e_state": sm.state.value,
+        "e2e_invalid_entries": state.sm_entries.get(SmState.INVALID, 0),
+    }

@@ -10,10 +10,29 @@ from typing import cast
 from cantools.database.can import Database, Message, Signal
 
 from espsim.dbc.e2e import COUNTER_MODULO, Profile2, parse_data_id_list
+from espsim.dbc.e2e_sm import SmConfig
 from espsim.dbc.errors import NetworkDefinitionError, UnknownMessageError
 
 E2E_PROFILE_ATTRIBUTE = "E2E_Profile"
 E2E_DATA_IDS_ATTRIBUTE = "E2E_DataIDList"
+E2E_CHECK_ATTRIBUTES = {
+    "E2E_MaxDeltaCounterInit": "max_delta_counter_init",
+    "E2E_MaxNoNewOrRepeatedData": "max_no_new_or_repeated_data",
+    "E2E_SyncCounterInit": "sync_counter_init",
+}
+"""Message attributes of the profile 2 check (INT), by :class:`~espsim.dbc.e2e.Profile2`
+field; a DBC without them gets that class's defaults."""
+E2E_SM_ATTRIBUTES = {
+    "E2E_SM_WindowSize": "window_size",
+    "E2E_SM_MinOkStateInit": "min_ok_state_init",
+    "E2E_SM_MaxErrorStateInit": "max_error_state_init",
+    "E2E_SM_MinOkStateValid": "min_ok_state_valid",
+    "E2E_SM_MaxErrorStateValid": "max_error_state_valid",
+    "E2E_SM_MinOkStateInvalid": "min_ok_state_invalid",
+    "E2E_SM_MaxErrorStateInvalid": "max_error_state_invalid",
+}
+"""Message attributes of the E2E state machine (INT), by :class:`~espsim.dbc.e2e_sm.SmConfig`
+field; a DBC without them gets that class's defaults."""
 TIMEOUT_CYCLES = 3
 """Default receive timeout, in cycle times."""
 
@@ -90,6 +109,8 @@ class MessageSpec:
     signals: tuple[SignalSpec, ...]
     """Payload signals, without the E2E counter and CRC."""
     cantools_message: Message = field(repr=False)
+    e2e_sm: SmConfig | None = None
+    """The E2E state machine's configuration (with ``e2e``; None without E2E)."""
     payload_names: frozenset[str] = field(init=False)
     range_checks: tuple[tuple[str, float, float, frozenset[float]], ...] = field(
         init=False, repr=False
@@ -201,9 +222,14 @@ def _message_spec(db: Database, msg: Message) -> MessageSpec:
         raise NetworkDefinitionError(f"{msg.name}: 0x{msg.frame_id:X} is not an 11-bit identifier")
     profile = _attribute(db, msg, E2E_PROFILE_ATTRIBUTE, "None")
     e2e: Profile2 | None = None
+    sm: SmConfig | None = None
     counter = crc = None
     if profile == "P02":
         e2e, counter, crc = _profile2(db, msg)
+        try:
+            sm = SmConfig(**_int_attributes(db, msg, E2E_SM_ATTRIBUTES))
+        except ValueError as exc:
+            raise _refused(msg, E2E_SM_ATTRIBUTES, exc) from None
     elif profile != "None":
         raise NetworkDefinitionError(f"{msg.name}: E2E profile {profile!r} is not supported")
     e2e_names = {counter, crc}
@@ -222,6 +248,7 @@ def _message_spec(db: Database, msg: Message) -> MessageSpec:
         crc_signal=crc,
         signals=signals,
         cantools_message=msg,
+        e2e_sm=sm,
     )
 
 
@@ -244,15 +271,48 @@ def _attribute(db: Database, msg: Message, name: str, default: str) -> str:
 def _profile2(db: Database, msg: Message) -> tuple[Profile2, str, str]:
     text = _attribute(db, msg, E2E_DATA_IDS_ATTRIBUTE, "")
     try:
-        profile = Profile2(parse_data_id_list(text))
+        data_ids = parse_data_id_list(text)
+        Profile2(data_ids)
     except ValueError as exc:
         raise NetworkDefinitionError(
             f"{msg.name}: attribute {E2E_DATA_IDS_ATTRIBUTE} = {text!r} is not a list of "
             f"{COUNTER_MODULO} data IDs: {exc}"
         ) from None
+    try:
+        profile = Profile2(data_ids, **_int_attributes(db, msg, E2E_CHECK_ATTRIBUTES))
+    except ValueError as exc:
+        raise _refused(msg, E2E_CHECK_ATTRIBUTES, exc) from None
     crc = _signal_at(msg, start=0, length=8, role="CRC")
     counter = _signal_at(msg, start=8, length=4, role="alive counter")
     return profile, counter.name, crc.name
+
+
+def _int_attributes(db: Database, msg: Message, attributes: Mapping[str, str]) -> dict[str, int]:
+    """Each field from its integer message attribute (left out where the DBC defines no such
+    attribute, so the class default applies)."""
+    fields: dict[str, int] = {}
+    for attribute, name in attributes.items():
+        text = _attribute(db, msg, attribute, "")
+        if text == "":
+            continue
+        try:
+            fields[name] = int(text, 0)
+        except ValueError:
+            raise NetworkDefinitionError(
+                f"{msg.name}: attribute {attribute} = {text!r} is not an integer"
+            ) from None
+    return fields
+
+
+def _refused(
+    msg: Message, attributes: Mapping[str, str], exc: ValueError
+) -> NetworkDefinitionError:
+    """The configuration error ``exc`` (it starts with the field name) blamed on the attribute."""
+    field_name = str(exc).split()[0]
+    names = {v: k for k, v in attributes.items()}
+    return NetworkDefinitionError(
+        f"{msg.name}: attribute {names.get(field_name, field_name)}: {exc}"
+    )
 
 
 def _signal_at(msg: Message, start: int, length: int, role: str) -> Signal:

@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import can
 
-from espsim.dbc import Codec, MessageStatus
+from espsim.dbc import Codec
 from espsim.dbc.spec import MessageSpec
 from espsim.dbc.units import KPH_PER_MPS
 from espsim.plant import ems
@@ -103,6 +103,7 @@ class PlantNode:
             sim.advance_to(now)
         if now + 1e-9 < self._next_send:
             return
+        self.rx.update(now)  # the receive cycle: timeouts, E2E checks without new data
         next_due = self._next_due
         for spec in self._specs:
             due = next_due[spec.name]
@@ -122,13 +123,19 @@ class PlantNode:
         """Check one frame; a valid brake request goes to the hydraulics, a valid torque
         request to the engine ECU."""
         status = self.rx.receive(msg, now)
-        if status not in (MessageStatus.OK, MessageStatus.LOST_FRAMES):
+        if status is None or not status.trusted:
             return
         if msg.arbitration_id == self._engine_request_id:
-            e = self.rx[ems.REQUEST].values
+            engine = self.rx[ems.REQUEST]
+            if not engine.usable:  # its E2E state machine is not VALID
+                return
+            e = engine.values
             self.sim.engine_request(now, bool(e["EngReq_Active"]), e["EngReq_TorqueReduction"])
         elif msg.arbitration_id == self._request_id:
-            v = self.rx[REQUEST].values
+            request = self.rx[REQUEST]
+            if not request.usable:  # its E2E state machine is not VALID
+                return
+            v = request.values
             self.sim.request(
                 now,
                 (

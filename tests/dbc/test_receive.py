@@ -29,7 +29,7 @@ def test_every_single_bit_corruption_is_detected(
     spec = codec.network.message(name)
     tx, rx = codec.transmitter(), codec.receiver()
     good = tx.encode(name, data.draw(physical_values(spec)))
-    assert rx.receive(good, 0.00) is MessageStatus.OK
+    assert rx.receive(good, 0.00) is MessageStatus.INITIAL
     before = dict(rx[name].values)
     nxt = tx.encode(name, data.draw(physical_values(spec)))
     bit = data.draw(st.integers(0, 8 * spec.length - 1), label="bit")
@@ -67,7 +67,7 @@ def test_corrupted_crc(codec: Codec) -> None:
 
 def test_repeated_counter_is_detected_and_its_data_dropped(codec: Codec) -> None:
     tx, rx = codec.transmitter(), codec.receiver()
-    assert rx.receive(_sas(tx, 1.0), 0.00) is MessageStatus.OK
+    assert rx.receive(_sas(tx, 1.0), 0.00) is MessageStatus.INITIAL
     again = tx.encode_raw(
         SAS, {"SAS_SteeringWheelAngle": 2.0, "SAS_Valid": 1}, counter=tx.last_counter(SAS)
     )
@@ -84,21 +84,26 @@ def test_skipped_counters(codec: Codec) -> None:
     assert rx.receive(_sas(tx, 2.0), 0.02) is MessageStatus.LOST_FRAMES
     assert rx[SAS].usable and rx[SAS].lost_frames == 1
     assert rx.value(SAS, "SAS_SteeringWheelAngle") == pytest.approx(2.0)
-    tx.skip_counter(SAS, 2)  # two lost: still within MaxDeltaCounter = 3
+    tx.skip_counter(SAS, 2)  # two lost: MaxDeltaCounterInit 2, widened by one per check
     assert rx.receive(_sas(tx, 3.0), 0.03) is MessageStatus.LOST_FRAMES
     assert rx[SAS].lost_frames == 3
-    tx.skip_counter(SAS, 3)  # delta 4: wrong sequence, data discarded, then resynchronised
+    tx.skip_counter(SAS, 3)  # delta 4: wrong sequence, data discarded, resynchronised on it
     assert rx.receive(_sas(tx, 4.0), 0.04) is MessageStatus.WRONG_SEQUENCE
     assert rx.value(SAS, "SAS_SteeringWheelAngle") == pytest.approx(3.0)
     assert not rx[SAS].usable
-    assert rx.receive(_sas(tx, 5.0), 0.05) is MessageStatus.OK
-    assert rx.value(SAS, "SAS_SteeringWheelAngle") == pytest.approx(5.0)
+    # SyncCounterInit (2) frames in sequence are SYNC: values kept, not usable
+    for k, angle in enumerate((5.0, 6.0)):
+        assert rx.receive(_sas(tx, angle), 0.05 + 0.01 * k) is MessageStatus.SYNC
+        assert not rx[SAS].usable
+    assert rx.receive(_sas(tx, 7.0), 0.07) is MessageStatus.OK
+    assert rx[SAS].usable
+    assert rx.value(SAS, "SAS_SteeringWheelAngle") == pytest.approx(7.0)
 
 
 def test_counter_wraps_from_15_to_0(codec: Codec) -> None:
     tx, rx = codec.transmitter(), codec.receiver()
     statuses = [rx.receive(_sas(tx, 0.0), i * 0.01) for i in range(40)]
-    assert statuses == [MessageStatus.OK] * 40
+    assert statuses == [MessageStatus.INITIAL] + [MessageStatus.OK] * 39
     assert rx[SAS].lost_frames == 0
 
 
@@ -106,14 +111,19 @@ def test_timeout_after_exactly_the_configured_time(codec: Codec) -> None:
     tx, rx = codec.transmitter(), codec.receiver(timeouts={SAS: 0.25})
     rx.receive(_sas(tx, 1.0), now=0.5)
     assert rx.update(0.75) == []  # exactly the timeout: not yet
-    assert rx[SAS].status is MessageStatus.OK
+    assert rx[SAS].status is MessageStatus.INITIAL
     expired = rx.update(0.750001)
     assert [s.name for s in expired] == [SAS]
     assert rx[SAS].status is MessageStatus.TIMEOUT and not rx[SAS].usable
     assert rx.update(0.9) == [], "a timeout is reported once"
     assert rx[SAS].counts[MessageStatus.TIMEOUT] == 1
-    tx.skip_counter(SAS, 7)  # after a timeout the counter resynchronises
-    assert rx.receive(_sas(tx, 2.0), now=1.0) is MessageStatus.OK
+    # the checks without new data widened MaxDeltaCounter to 15 and exceeded
+    # MaxNoNewOrRepeatedData: the jumped counter is taken, as SYNC, then 2 more SYNC frames
+    tx.skip_counter(SAS, 7)
+    assert rx.receive(_sas(tx, 2.0), now=1.0) is MessageStatus.SYNC
+    assert rx.receive(_sas(tx, 2.0), now=1.01) is MessageStatus.SYNC
+    assert rx.receive(_sas(tx, 2.0), now=1.02) is MessageStatus.SYNC
+    assert rx.receive(_sas(tx, 2.0), now=1.03) is MessageStatus.OK
 
 
 def test_default_timeout_is_three_cycles(codec: Codec) -> None:
@@ -122,7 +132,7 @@ def test_default_timeout_is_three_cycles(codec: Codec) -> None:
     assert rx["ESP_Status"].timeout_s == pytest.approx(0.060)
     rx.receive(_sas(tx, 1.0), now=10.0)
     rx.update(10.0 + 0.030 - 1e-6)
-    assert rx[SAS].status is MessageStatus.OK
+    assert rx[SAS].status is MessageStatus.INITIAL
     rx.update(10.0 + 0.030 + 1e-6)
     assert rx[SAS].status is MessageStatus.TIMEOUT
 
@@ -207,7 +217,9 @@ def test_summary_counts_every_verdict(codec: Codec) -> None:
     assert summary == {
         "status": "lost frames",
         "lost_frames": 1,
-        "ok": 1,
+        "initial": 1,
         "wrong crc": 1,
         "lost frames": 1,
+        "e2e_state": "valid",
+        "e2e_invalid_entries": 0,
     }

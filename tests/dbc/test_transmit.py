@@ -37,7 +37,7 @@ def test_round_trip_at_range_limits(codec: Codec, name: str, corner: str) -> Non
     frame = tx.encode(name, values)
     assert frame.arbitration_id == spec.frame_id and not frame.is_extended_id
     assert frame.dlc == spec.length
-    assert rx.receive(frame, now=1.0) is MessageStatus.OK
+    assert rx.receive(frame, now=1.0) is MessageStatus.INITIAL
     _close(spec, values, rx[name].values)
 
 
@@ -47,7 +47,7 @@ def test_round_trip_of_random_values(codec: Codec, name: str, data: st.DataObjec
     spec = codec.network.message(name)
     values = data.draw(physical_values(spec))
     rx = codec.receiver()
-    assert rx.receive(codec.transmitter().encode(name, values), now=0.0) is MessageStatus.OK
+    assert rx.receive(codec.transmitter().encode(name, values), now=0.0) is MessageStatus.INITIAL
     _close(spec, values, rx[name].values)
 
 
@@ -117,7 +117,7 @@ def test_named_values_encode(codec: Codec) -> None:
     spec = codec.network.message("WSS_WheelSpeeds")
     values: dict[str, float | str] = {s.name: 50.0 for s in spec.signals}
     values["WSS_SpeedRL"] = "Invalid"
-    assert rx.receive(tx.encode("WSS_WheelSpeeds", values), 0.0) is MessageStatus.OK
+    assert rx.receive(tx.encode("WSS_WheelSpeeds", values), 0.0) is MessageStatus.INITIAL
     got = rx["WSS_WheelSpeeds"].values
     assert got["WSS_SpeedFL"] == pytest.approx(50.0)
     assert got["WSS_SpeedRL"] == spec.signal("WSS_SpeedRL").to_physical(8191)

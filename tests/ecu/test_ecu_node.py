@@ -33,7 +33,8 @@ def _ecu_alone_for_a_second() -> tuple[EcuNode, dict[str, list[float]], Receiver
             now = k * 0.001
             ecu.poll(now)
             while (msg := probe.recv(0.0)) is not None:
-                if rx.receive(msg, now) is MessageStatus.OK:
+                status = rx.receive(msg, now)
+                if status is not None and status.usable:  # accepted (the first: INITIAL)
                     spec = CODEC.network.by_frame_id(msg.arbitration_id)
                     assert spec is not None
                     seen.setdefault(spec.name, []).append(now)
@@ -155,7 +156,7 @@ def test_a_sync_frame_handed_in_by_the_loop_starts_the_cycle() -> None:
         ecu.on_frame(tx.encode("IMU_YawRateAccel", imu), 0.007)
         ecu.poll(0.007)
         assert ecu.cycles == 2  # the sync frame started it, 3 ms before the grid would
-        assert ecu.rx["IMU_YawRateAccel"].status is MessageStatus.OK
+        assert ecu.rx["IMU_YawRateAccel"].status is MessageStatus.INITIAL  # the first frame
         ecu.poll(0.0075)
         assert ecu.cycles == 2  # the sync request was used up
         assert ecu.next_deadline_s() == pytest.approx(0.017)  # the next IMU frame, expected

@@ -36,7 +36,7 @@ class Esp:
     def poll(self, now: float) -> None:
         while (msg := self.bus.recv(0.0)) is not None:
             status = self.rx.receive(msg, now)
-            if status is MessageStatus.OK and msg.arbitration_id == 0x0A8:
+            if status is not None and status.usable and msg.arbitration_id == 0x0A8:
                 self.heard.append((now, dict(self.rx["EMS_EngineTorque"].values)))
         if self.reduction is not None and now <= self.until and round(now * 1000) % 10 == 5:
             values = {"EngReq_Active": 1, "EngReq_TorqueReduction": self.reduction}

@@ -40,7 +40,8 @@ class Listener:
 
     def poll(self, now: float) -> None:
         while (msg := self.bus.recv(0.0)) is not None:
-            if self.rx.receive(msg, now) is MessageStatus.OK:
+            status = self.rx.receive(msg, now)
+            if status is not None and status.usable:  # accepted (the first: INITIAL)
                 spec = self.rx.network.by_frame_id(msg.arbitration_id)
                 assert spec is not None
                 self.heard.setdefault(spec.name, []).append((now, dict(self.rx[spec.name].values)))
@@ -249,7 +250,7 @@ def test_the_new_signals_round_trip_through_cantools(codec: Codec) -> None:
         assert bytes(again) == bytes(msg.data)
         assert rx.receive(
             can.Message(arbitration_id=msg.arbitration_id, data=again, is_extended_id=False), 0.0
-        ) in (MessageStatus.OK, MessageStatus.LOST_FRAMES)
+        ).usable  # INITIAL for the first
         assert rx[name].values == pytest.approx({**decoded})
 
 
@@ -269,7 +270,10 @@ def test_the_ecu_takes_the_master_cylinder_pressure_and_controls_only_what_it_br
         }
         test_bus.send(tx.encode("HCU_BrakePressure", values, timestamp=0.0))
         ecu.poll(0.001)
-        assert ecu.inputs(0.001).master_cylinder_bar == 42.5
+        assert ecu.inputs(0.001).master_cylinder_bar is None  # INITIAL: E2E state INIT
+        test_bus.send(tx.encode("HCU_BrakePressure", values, timestamp=0.01))
+        ecu.poll(0.011)
+        assert ecu.inputs(0.011).master_cylinder_bar == 42.5  # OK: VALID
         out = ecu.last_output
         assert out is not None and out.controlled == (False,) * 4
         assert out.targets_bar == (0.0,) * 4

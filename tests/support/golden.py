@@ -45,6 +45,14 @@ metrics digest moved; with that key left out all five runs had their old digests
 and metrics; checked once).
 The engine inertia and torque converter (issue 14 §5, branch tcs3) moved no digest: no golden
 run presses the accelerator, so the drivetrain stays disengaged.
+Then E2E as AUTOSAR specifies it (issue 17 §4: the profile 2 check with INITIAL, SYNC and
+NONEWDATA, and the E2E state machine; a message's data is used only in VALID, so the first
+frame of each message, INITIAL with the state machine in INIT, is never used): the four ESP-on
+runs changed their logs only, because the ECU's first cycle now runs without inputs (split-μ
+braking: its first ESP_Status frame; the sine with dwell: the valve-control flags of wheels at
+0 bar in ESP_BrakeRequest around 2.2 s); their true states and metrics did not move, nor did
+anything of the ESP-off run. (ESP_Monitor's data ID for counter 3 changed too: a bit flip
+between counters 1 and 3 kept its CRC; its frames are outside the digests.)
 A change that moves a frame by one bit,
 or a state by one ulp, fails ``tests/hil/test_golden.py``.
 Regenerate only for a deliberate change of behaviour, and say so here:
