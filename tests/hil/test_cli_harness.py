@@ -99,7 +99,8 @@ def test_dump_a_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 3
     assert all(" 0C0#" in line and ":: IMU_YawRateAccel IMU_CRC=" in line for line in lines)
-    assert all(line.endswith("[ok]") for line in lines)
+    assert lines[0].endswith("[initial]")  # the first frame: E2E INITIAL
+    assert all(line.endswith("[ok]") for line in lines[1:])
     assert main(["dump", "--file", str(log), "--id", "0x1A0", "-n", "1"]) == 0
     assert "ESP_State=" in capsys.readouterr().out
     assert main(["dump", "--file", str(log), "--raw", "-n", "1"]) == 0
