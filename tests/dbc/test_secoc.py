@@ -107,7 +107,8 @@ def test_authenticator_layout_as_the_dbc_declares(codec: Codec, key: Path) -> No
     for expected_fv in (1, 2, 3):
         pdu, (auth_id, payload) = pair.frames()
         assert auth_id == 0x091
-        assert pair.rx.receive(_msg(auth_id, payload), 0.0) is MessageStatus.OK  # E2E holds
+        first = MessageStatus.INITIAL if expected_fv == 1 else MessageStatus.OK
+        assert pair.rx.receive(_msg(auth_id, payload), 0.0) is first  # E2E holds
         decoded = db.decode_message(auth_id, payload)
         assert decoded["BrkReqAuth_Freshness"] == expected_fv
         cmac = CMAC(algorithms.AES(load_key(key)))

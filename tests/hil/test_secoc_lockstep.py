@@ -131,7 +131,8 @@ def test_nominal_run_with_auth_passes_as_without(tmp_path: Path) -> None:
     for name in ("ESP_BrakeRequest", "ESP_EngineRequest"):
         assert auth[name]["rejected"] == 0
         sent = on["frames"][name]["sent"]
-        assert sent - 1 <= auth[name]["ok"] <= sent  # the last one still on the bus at the end
+        # the first pair is E2E INITIAL (not used), the last one still on the bus at the end
+        assert sent - 2 <= auth[name]["ok"] <= sent - 1
     assert on["frames"]["ESP_BrakeRequestAuth"]["sent"] == on["frames"]["ESP_BrakeRequest"]["sent"]
     for key in off["metrics"]:
         assert on["metrics"][key] == pytest.approx(off["metrics"][key], abs=1e-9), key
