@@ -3,13 +3,17 @@ anywhere, accept errors when file descriptors run out."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import random
 import socket
 import subprocess
 import sys
 import textwrap
+import time
 from collections.abc import Iterator
 
+import fuzz_frames
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -17,6 +21,7 @@ from socketcand_peer import Peer
 
 from espsim.hil.bus import bcm, protocol
 from espsim.hil.bus.server import BusServer
+from espsim.hil.bus.session import Client
 
 
 @pytest.mark.parametrize("bitrate", [None, 500_000])
@@ -167,3 +172,195 @@ def test_random_streams_cut_anywhere_never_stop_the_server(
         wild.close()
         rx.close()
         tx.close()
+
+
+# -- fuzzing in process: ≥ 100 000 frames through the server's parser, sessions and wire ------
+def _id_word(rng: random.Random) -> bytes:
+    """An ID word as a client might write it: mostly valid, sometimes not."""
+    pick = rng.random()
+    if pick < 0.5:
+        return b"%03X" % rng.getrandbits(11)
+    if pick < 0.7:  # extended: exactly 8 digits, bit 31 (the EFF flag) sometimes set
+        return b"%08X" % (rng.getrandbits(29) | (protocol.EFF_FLAG if rng.random() < 0.2 else 0))
+    if pick < 0.85:  # any length 1..10, any hex value (too big for its kind, often)
+        return b"%X" % rng.getrandbits(40)
+    return rng.choice([b"-1", b"G00", b"", b"0x7FF", b"7ff\x00", b"1" * 40])
+
+
+def _send_line(rng: random.Random) -> bytes:
+    """``< send ID DLC B… >`` with a DLC of 0..15 (or not a number) and 0..16 data words."""
+    dlc = rng.randint(0, 15)
+    count = dlc if rng.random() < 0.7 else rng.randint(0, 16)
+    dlc_word = b"%d" % dlc if rng.random() < 0.95 else rng.choice([b"-1", b"8.0", b"x", b"08"])
+    words = [b"%02X" % rng.getrandbits(8) if rng.random() < 0.97 else b"1FF" for _ in range(count)]
+    return b"< send " + b" ".join([_id_word(rng), dlc_word, *words]) + b" >"
+
+
+def _noise(rng: random.Random, brackets: bool) -> bytes:
+    """Random bytes between commands; without ``<`` and ``>`` unless ``brackets``."""
+    data = rng.randbytes(rng.randint(0, 24))
+    return data if brackets else data.replace(b"<", b"").replace(b">", b"")
+
+
+class _FuzzPeers:
+    """A BusServer that is never started: clients on socket pairs, fed by calling its parser,
+    its timers and its wire model directly (what one round of its loop does), so a bug raises
+    here instead of being caught and counted by the loop."""
+
+    def __init__(self, bitrate: int | None) -> None:
+        self.srv = BusServer(port=0, bitrate=bitrate)
+        self.peers: list[socket.socket] = []
+        self.lines = 0
+        """Frame lines the raw receiver was sent."""
+        self.tail = b""
+
+    def client(self, mode: protocol.Mode) -> Client:
+        ours, theirs = socket.socketpair()
+        ours.setblocking(False)
+        theirs.setblocking(False)
+        self.peers.append(theirs)
+        number = len(self.peers)
+        client = Client(ours, ("fuzz", number), number)
+        self.srv._clients[number] = client
+        self.srv._command(client, [b"open", b"vcan0"], 0.0)
+        if mode != "bcm":
+            self.srv._command(client, [b"rawmode" if mode == "raw" else b"controlmode"], 0.0)
+        return client
+
+    def feed(self, client: Client, data: bytes, now: float) -> None:
+        srv = self.srv
+        if client.number in srv._clients:
+            client.inbuf += data
+            srv._parse(client, now)
+        srv._run_timers(now)
+        if srv._models:
+            srv._advance_models(now)
+        for each in list(srv._clients.values()):
+            srv._flush(each)
+        self.drain()
+
+    def drain(self) -> None:
+        """Read what the server wrote; count and check the raw receiver's frame lines."""
+        for i, peer in enumerate(self.peers):
+            chunks = []
+            with contextlib.suppress(BlockingIOError, ConnectionError):
+                while chunk := peer.recv(1 << 20):
+                    chunks.append(chunk)
+            if i == 0:  # the raw receiver
+                self.tail = self._frames(self.tail + b"".join(chunks))
+
+    def _frames(self, text: bytes) -> bytes:
+        pos = 0
+        while True:
+            words, pos2 = protocol.next_command(text, pos)
+            if words is None:
+                return text[pos:]
+            pos = pos2
+            if words[0] == b"frame":  # < frame ID SEC.USEC B… >: a frame the server accepted
+                ident, _ = protocol.parse_id(words[1])
+                assert len(words) - 3 <= 8 and ident >= 0
+                self.lines += 1
+
+    def close(self) -> None:
+        self.srv.close()
+        for peer in self.peers:
+            peer.close()
+
+
+@pytest.mark.fuzz
+@pytest.mark.parametrize("bitrate", [None, 500_000], ids=["plain", "bus-model"])
+def test_fuzz_send_lines_are_each_either_delivered_or_answered(bitrate: int | None) -> None:
+    """Random ``send`` lines (IDs of any length and value, DLC 0..15, too few or too many
+    bytes) between noise without brackets, cut into random pieces: every line is either a
+    frame the other clients get or one ``< error … >`` (frames in + errors = lines sent), and
+    nothing raises. 200 examples x 500 lines per bus kind."""
+    tally = {"lines": 0, "accepted": 0}
+
+    @fuzz_frames.FUZZ_SETTINGS
+    @given(seed=fuzz_frames.seeds)
+    def run(seed: int) -> None:
+        rng = random.Random(seed)
+        peers = _FuzzPeers(bitrate)
+        try:
+            rx, tx = peers.client("raw"), peers.client("raw")
+            lines = [_send_line(rng) for _ in range(fuzz_frames.BATCH)]
+            stream = b"".join(_noise(rng, brackets=False) + line for line in lines)
+            now = 1.0
+            pos = 0
+            while pos < len(stream):
+                step = rng.randint(1, 400)
+                peers.feed(tx, stream[pos : pos + step], now)
+                pos += step
+                now += 0.001
+            peers.feed(tx, b"", now + 1.0)  # the wire model: everything delivered by now
+            accepted = peers.srv.channels["vcan0"].frames_in
+            assert accepted + tx.errors == len(lines)
+            assert peers.lines == accepted == rx.frames_out
+            assert tx.tx_dropped == 0 and tx.queued == 0
+            tally["lines"] += len(lines)
+            tally["accepted"] += accepted
+        finally:
+            peers.close()
+
+    start = time.perf_counter()
+    run()
+    wall = time.perf_counter() - start
+    print(f"\nfuzz bus server ({bitrate}): {tally} in {wall:.1f} s")
+    assert tally["lines"] >= fuzz_frames.FRAMES_PER_PATH
+    assert 0 < tally["accepted"] < tally["lines"]
+
+
+WILD = [c for c in COMMANDS if not c.startswith((b"< send", b"< add 0 1 "))]
+"""Every other command; not the 1 µs cyclic job (a million frames a second of simulated time,
+the same frame: the streams above cover it, here it would only cost time)."""
+
+
+@pytest.mark.fuzz
+@pytest.mark.parametrize("bitrate", [None, 500_000], ids=["plain", "bus-model"])
+def test_fuzz_any_stream_in_any_mode_never_raises_and_stays_bounded(bitrate: int | None) -> None:
+    """Send lines mixed with every other command (mode switches, BCM jobs and filters,
+    statistics), noise with brackets and over-long commands, in random pieces from three
+    clients: the parser, sessions, timers and wire model never raise, and per-client buffers,
+    jobs and queues stay within their limits. 100 examples x 250 pieces per bus kind."""
+    tally = {"frames": 0, "bytes": 0}
+
+    @settings(fuzz_frames.FUZZ_SETTINGS, max_examples=fuzz_frames.EXAMPLES // 2)
+    @given(seed=fuzz_frames.seeds)
+    def run(seed: int) -> None:
+        rng = random.Random(seed)
+        peers = _FuzzPeers(bitrate)
+        try:
+            clients = [peers.client("raw"), peers.client("bcm"), peers.client("control")]
+            now = 1.0
+            for _ in range(fuzz_frames.BATCH // 2):
+                pick = rng.random()
+                if pick < 0.6:
+                    piece = _send_line(rng)
+                    tally["frames"] += 1
+                elif pick < 0.85:
+                    piece = rng.choice(WILD)
+                elif pick < 0.98:
+                    piece = _noise(rng, brackets=True)
+                else:
+                    piece = b"<" + rng.randbytes(protocol.MAX_COMMAND + rng.randint(-5, 5))
+                cut = rng.randint(0, len(piece))
+                who = rng.choice(clients)
+                peers.feed(who, piece[:cut], now)
+                peers.feed(who, piece[cut:], now)
+                now += rng.choice([0.0, 0.0001, 0.001, 0.01])
+                tally["bytes"] += len(piece)
+            peers.feed(clients[0], b"", now + 1.0)
+            for client in peers.srv._clients.values():
+                assert len(client.inbuf) <= protocol.MAX_COMMAND + 65536
+                jobs = client.bcm
+                assert jobs is None or len(jobs.jobs) + len(jobs.filters) <= bcm.MAX_JOBS
+                assert client.queued <= 10_000
+            assert peers.srv.failures == 0
+        finally:
+            peers.close()
+
+    start = time.perf_counter()
+    run()
+    wall = time.perf_counter() - start
+    print(f"\nfuzz bus server wild ({bitrate}): {tally} in {wall:.1f} s")
+    assert tally["frames"] >= fuzz_frames.FRAMES_PER_PATH // 8
