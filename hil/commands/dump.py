@@ -5,13 +5,17 @@ from __future__ import annotations
 import argparse
 import decimal
 import functools
+import numbers
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import can
 import can.cli
+
+from espsim.dbc.errors import EspsimError
 
 DESCRIPTION = (
     "Print traffic candump-style, one line per frame, decoded with the DBC and "
@@ -71,6 +75,51 @@ def format_frame(msg: can.Message, codec: Any, rx: Any, raw: bool = False) -> st
     return f"{head} :: {spec.name} {' '.join(parts)} [{status.value}]"
 
 
+class LogFileError(EspsimError, ValueError):
+    """A log file python-can cannot read: unknown format, truncated, garbage, or a row that
+    is not a CAN frame. The message names the file (and the frame, where there is one)."""
+
+
+MAX_FRAME_BYTES = 64
+"""A CAN FD frame's most data bytes: a logged frame with more is not a frame."""
+
+
+def read_log(path: Path) -> Iterator[can.Message]:
+    """Every frame of the log file ``path`` (any python-can format), checked to be a frame.
+
+    python-can's readers raise what their parsers meet (ValueError, UnicodeDecodeError,
+    struct and zlib errors, EOFError, sqlite3 errors...) on a truncated or garbage file, and
+    its SQLite reader returns rows of any type; all of it is :class:`LogFileError` here.
+    """
+    number = 0
+    try:
+        with can.LogReader(str(path)) as reader:
+            for msg in reader:
+                number += 1
+                problem = _not_a_frame(msg)
+                if problem:
+                    raise LogFileError(f"{path}: frame {number}: {problem}")
+                yield msg
+    except LogFileError:
+        raise
+    except Exception as exc:  # only python-can's reader runs in here
+        where = f"after frame {number}" if number else "at the start"
+        raise LogFileError(
+            f"{path}: not a readable log ({where}: {type(exc).__name__}: {exc})"[:300]
+        ) from exc
+
+
+def _not_a_frame(msg: can.Message) -> str | None:
+    ident, data, stamp = msg.arbitration_id, msg.data, msg.timestamp
+    if not isinstance(ident, numbers.Integral) or not 0 <= ident <= 0x1FFFFFFF:
+        return f"identifier {ident!r} is not a CAN identifier"
+    if not isinstance(data, bytes | bytearray) or len(data) > MAX_FRAME_BYTES:
+        return f"data {data!r:.40} is not 0..{MAX_FRAME_BYTES} bytes"
+    if not isinstance(stamp, numbers.Real):
+        return f"timestamp {stamp!r:.40} is not a number"
+    return None
+
+
 MAX_DECIMALS = 9
 """Decimals shown at most, for a scale with no short decimal form (such as 1/3)."""
 
@@ -116,10 +165,9 @@ def run(args: argparse.Namespace) -> int:
     if args.file is not None:
         if not args.file.is_file():
             raise SystemExit(f"espsim dump: error: {args.file}: no such file")
-        with can.LogReader(str(args.file)) as reader:
-            for msg in reader:
-                if not show(msg):
-                    break
+        for msg in read_log(args.file):
+            if not show(msg):
+                break
         return 0
     bus = open_bus(args)
     end = None if args.duration is None else time.monotonic() + args.duration
