@@ -92,7 +92,8 @@ def resolve(name_or_path: str | Path, directory: Path, what: str) -> Path:
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Parse a TOML file; a missing or malformed file raises ParameterError naming it."""
+    """Parse a TOML file; a missing, unreadable, non-UTF-8 or malformed file raises
+    ParameterError naming it."""
     file = Path(path)
     try:
         with file.open("rb") as handle:
@@ -102,6 +103,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ParameterError(str(file), "", "no such file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(str(file), "", f"not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8: binary, Latin-1, UTF-16 files
+        raise ParameterError(str(file), "", f"not UTF-8 text (TOML is): {exc.reason}") from None
+    except OSError as exc:  # a directory, no permission, an I/O error
+        raise ParameterError(str(file), "", f"cannot read: {exc.strerror or exc}") from None
 
 
 FILE_KEY = "file_key"

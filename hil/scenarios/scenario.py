@@ -156,7 +156,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     data = dict(read_toml(path))
     file = str(path)
     kind = data.get("maneuver")
-    if kind not in MANEUVERS:
+    if not isinstance(kind, str) or kind not in MANEUVERS:  # a list or table is no kind
         raise ParameterError(
             file, "maneuver", f"{kind!r} is not one of {', '.join(repr(k) for k in MANEUVERS)}"
         )
