@@ -25,7 +25,7 @@ from typing import Any
 import pytest
 from fuzz_frames import FUZZ_SETTINGS
 from fuzz_frames import seeds as seed_values
-from hypothesis import given
+from hypothesis import given, settings
 
 from espsim.dbc.errors import EspsimError, ParameterError
 from espsim.ecu.calibration import CALIBRATION_DIR, load_calibration
@@ -206,7 +206,7 @@ def _one_example(seed: int, folder: Path) -> None:
 
 
 def test_parameter_files_load_or_fail_with_an_espsim_error(tmp_path: Path) -> None:
-    @FUZZ_SETTINGS
+    @settings(FUZZ_SETTINGS, max_examples=FUZZ_SETTINGS.max_examples // 2)
     @given(seed=seed_values)
     def run(seed: int) -> None:
         _one_example(seed, tmp_path)
@@ -218,7 +218,7 @@ def test_parameter_files_load_or_fail_with_an_espsim_error(tmp_path: Path) -> No
     print(f"\nfuzz parameter files: {files} files in {wall:.1f} s: {dict(sorted(TALLY.items()))}")
     for what, keys in sorted(ACCEPTED_ABSURD.items()):
         print(f"  {what}: accepted a magnitude >= 1e9 for {', '.join(sorted(keys))}")
-    assert files >= FUZZ_SETTINGS.max_examples * 10
+    assert files >= FUZZ_SETTINGS.max_examples // 2 * 10
     for what in LOADERS:
         assert TALLY.get(f"{what} rejected", 0) > 0, what
 

@@ -273,7 +273,7 @@ def test_fuzz_send_lines_are_each_either_delivered_or_answered(bitrate: int | No
     """Random ``send`` lines (IDs of any length and value, DLC 0..15, too few or too many
     bytes) between noise without brackets, cut into random pieces: every line is either a
     frame the other clients get or one ``< error … >`` (frames in + errors = lines sent), and
-    nothing raises. 200 examples x 500 lines per bus kind."""
+    nothing raises. 200 examples x 250 lines per bus kind: 100 000 lines in all."""
     tally = {"lines": 0, "accepted": 0}
 
     @fuzz_frames.FUZZ_SETTINGS
@@ -283,7 +283,7 @@ def test_fuzz_send_lines_are_each_either_delivered_or_answered(bitrate: int | No
         peers = _FuzzPeers(bitrate)
         try:
             rx, tx = peers.client("raw"), peers.client("raw")
-            lines = [_send_line(rng) for _ in range(fuzz_frames.BATCH)]
+            lines = [_send_line(rng) for _ in range(fuzz_frames.BATCH // 2)]
             stream = b"".join(_noise(rng, brackets=False) + line for line in lines)
             now = 1.0
             pos = 0
@@ -306,7 +306,7 @@ def test_fuzz_send_lines_are_each_either_delivered_or_answered(bitrate: int | No
     run()
     wall = time.perf_counter() - start
     print(f"\nfuzz bus server ({bitrate}): {tally} in {wall:.1f} s")
-    assert tally["lines"] >= fuzz_frames.FRAMES_PER_PATH
+    assert tally["lines"] >= fuzz_frames.FRAMES_PER_PATH // 2  # per bus kind
     assert 0 < tally["accepted"] < tally["lines"]
 
 

@@ -9,8 +9,10 @@ every frame written; the receiver behind the printing accounts for every frame i
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import random
+import sqlite3
 import time
 import warnings
 from pathlib import Path
@@ -38,11 +40,40 @@ CLASSIC = [1 if k != "wrong_length" else 0 for k in KINDS]
 
 
 def _write(path: Path, frames: list[can.Message]) -> None:
+    if path.suffix == ".db":  # python-can's SqliteWriter commits (fsync) from a thread: slow
+        _write_sqlite(path, frames)
+        return
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         with can.Logger(str(path)) as logger:
             for msg in frames:
                 logger.on_message_received(msg)
+
+
+def _write_sqlite(path: Path, frames: list[can.Message]) -> None:
+    """The table python-can's SqliteWriter writes (``can.io.sqlite``), without its fsyncs."""
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute("PRAGMA synchronous = OFF")
+        db.execute(
+            "CREATE TABLE messages (ts REAL, arbitration_id INTEGER, extended INTEGER,"
+            " remote INTEGER, error INTEGER, dlc INTEGER, data BLOB)"
+        )
+        db.executemany(
+            "INSERT INTO messages VALUES (?, ?, ?, ?, ?, ?, ?)",
+            [
+                (
+                    m.timestamp,
+                    m.arbitration_id,
+                    m.is_extended_id,
+                    m.is_remote_frame,
+                    m.is_error_frame,
+                    m.dlc,
+                    memoryview(m.data),
+                )
+                for m in frames
+            ],
+        )
+        db.commit()
 
 
 def _mutate(data: bytes, mutation: str, suffix: str, rng: random.Random) -> bytes:
@@ -105,8 +136,7 @@ def _one_example(seed: int, folder: Path, tally: Tally) -> None:
     rng = random.Random(seed)
     source = FrameSource(CODEC, NAMES, rng, CLASSIC)
     for suffix in FORMATS:
-        # python-can's SQLite writer commits in a thread: 170 us a frame, the others 20 us
-        frames = source.batch(FRAMES_PER_LOG // 3 if suffix == ".db" else FRAMES_PER_LOG, tally)
+        frames = source.batch(FRAMES_PER_LOG, tally)
         for i, msg in enumerate(frames):
             msg.timestamp = 1.7e9 + 0.001 * i
             msg.channel = 0
@@ -128,7 +158,7 @@ TALLY = Tally()
 
 
 def test_random_and_broken_logs_print_or_fail_clearly_in_every_format(tmp_path: Path) -> None:
-    @settings(FUZZ_SETTINGS, max_examples=FUZZ_SETTINGS.max_examples * 2 // 5)
+    @settings(FUZZ_SETTINGS, max_examples=FUZZ_SETTINGS.max_examples * 7 // 20)
     @given(seed=seed_values)
     def run(seed: int) -> None:
         _one_example(seed, tmp_path, TALLY)
@@ -180,8 +210,6 @@ def test_dump_of_a_log_with_rows_that_are_not_frames_is_a_clear_error(
 ) -> None:
     """Found: a SQLite log whose row has NULL (or text) for the identifier gave frames with
     ``arbitration_id=None``, and ``dump`` a TypeError traceback while printing it."""
-    import sqlite3
-
     path = tmp_path / "rows.db"
     _write(path, [can.Message(arbitration_id=0x0B0, data=bytes(8), is_extended_id=False)])
     with sqlite3.connect(path) as db:

@@ -1,7 +1,7 @@
 """Fuzzing the plant's receive paths: the HCU (brake request intake → watchdog → hydraulics)
 and the EMS (engine request intake → torque-request watchdog → drivetrain).
 
-Every batch goes over an in-process python-can bus into :meth:`PlantNode.poll` (two frames
+Every batch goes over an in-process python-can bus into :meth:`PlantNode.poll` (three frames
 per 1 ms poll), the brake and engine requests weighted up, with a driver braking and on the
 throttle at random levels. Properties: nothing raises; the requested pressures the HCU
 obeys lie in the DBC range (0..250 bar) and the torque reduction in 0..100 %; the applied
@@ -53,10 +53,10 @@ def _one_batch(seed: int, weights: list[int], tally: Tally) -> None:
     with virtual_buses(2, kind="inproc") as (plant_bus, attacker):
         node = PlantNode(plant_bus, CODEC, PlantSimulation(VEHICLE, driver), seed=seed % 1000)
         sim = node.sim
-        for i in range(0, len(frames), 2):
-            for msg in frames[i : i + 2]:
+        for i in range(0, len(frames), 3):
+            for msg in frames[i : i + 3]:
                 attacker.send(msg)
-            node.poll(0.001 * (i // 2))
+            node.poll(0.001 * (i // 3))
             watchdog = sim.watchdog
             assert all(0.0 <= p <= REQUEST_MAX for p in watchdog.requested), watchdog.requested
             assert all(0.0 <= p <= p_max and math.isfinite(p) for p in sim.pressures)
