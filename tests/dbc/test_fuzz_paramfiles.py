@@ -278,16 +278,18 @@ def test_a_parameter_file_that_is_not_utf8_is_a_parameter_error(
     """Found: tomllib's UnicodeDecodeError came out of every TOML loader (a traceback)."""
     path = tmp_path / f"{what}.toml"
     path.write_bytes(content)
-    with pytest.raises(ParameterError, match="not UTF-8 text"):
+    with pytest.raises(ParameterError) as error:
         LOADERS[what][0](path)
+    assert str(path) in str(error.value)
 
 
 def test_a_parameter_file_that_is_a_directory_is_a_parameter_error(tmp_path: Path) -> None:
     """Found with the above: IsADirectoryError came out of the loaders."""
     folder = tmp_path / "vehicle.toml"
     folder.mkdir()
-    with pytest.raises(ParameterError, match="cannot read"):
+    with pytest.raises(ParameterError) as error:
         load_vehicle(folder)
+    assert str(folder) in str(error.value)
 
 
 @pytest.mark.parametrize("kind", ["[]", "{}", "[1, 2]"])

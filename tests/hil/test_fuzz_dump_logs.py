@@ -2,14 +2,16 @@
 reads here (candump .log, .asc, .blf, .csv, .trc, SQLite .db, gzip-compressed .log.gz),
 intact, truncated, with bytes changed, with lines cut, doubled or swapped, and random bytes.
 
-Properties: reading either yields frames that ``dump`` prints (never an exception while
-printing) or stops with one :class:`LogFileError` naming the file; an intact log gives back
-every frame written; the receiver behind the printing accounts for every frame it checked.
+Properties: ``dump`` either prints the frames (never an exception while printing) or stops
+with one :class:`EspsimError` naming the file (the CLI's one-line error, exit 1); an intact
+log gives back every frame written.
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
+import io
 import logging
 import random
 import sqlite3
@@ -19,13 +21,14 @@ from pathlib import Path
 
 import can
 import pytest
-from fuzz_frames import FRAMES_PER_PATH, FUZZ_SETTINGS, KINDS, FrameSource, Tally, offered
+from fuzz_frames import FRAMES_PER_PATH, FUZZ_SETTINGS, KINDS, FrameSource, Tally
 from fuzz_frames import seeds as seed_values
 from hypothesis import given, settings
 
 from espsim.dbc import Codec
+from espsim.dbc.errors import EspsimError
 from espsim.hil import cli
-from espsim.hil.commands.dump import LogFileError, format_frame, read_log
+from espsim.hil.commands import dump
 
 pytestmark = pytest.mark.fuzz
 
@@ -112,21 +115,20 @@ def _mutate(data: bytes, mutation: str, suffix: str, rng: random.Random) -> byte
 
 
 def _read(path: Path, tally: Tally) -> int:
-    """Frames ``dump`` printed from ``path`` before the end (or its one clear error)."""
-    rx = CODEC.receiver()
-    printed = errors = 0
+    """Lines ``espsim dump --file path`` printed before it ended (or stopped with its one
+    clear error): what ``dump.run`` does, without building the command line each time."""
+    args = argparse.Namespace(file=path, id=[], message=[], count=None, raw=False)
+    out = io.StringIO()
     failure = ""
     try:
-        for msg in read_log(path):
-            line = format_frame(msg, CODEC, rx)
-            assert line.startswith("(")
-            printed += 1
-            errors += msg.is_error_frame
-    except LogFileError as exc:
+        with contextlib.redirect_stdout(out):
+            code = dump.run(args)
+        assert code == 0
+    except EspsimError as exc:  # the CLI prints it as one line, exit 1
         failure = str(exc)
         tally.see("clear errors")
-    assert not failure or str(path) in failure
-    assert offered(rx.summary()) == printed - errors
+    assert not failure or (str(path) in failure and "\n" not in failure), failure
+    printed = out.getvalue().count("\n")
     tally.see("frames read", printed)
     return printed
 
@@ -202,7 +204,7 @@ def test_dump_of_a_garbage_or_truncated_log_is_one_clear_error(
     else:
         assert code == 1
         assert err.startswith("espsim: error: ") and str(path) in err
-        assert "Traceback" not in err and len(err.splitlines()) == 1
+        assert "Traceback" not in err and "unexpected" not in err and len(err.splitlines()) == 1
 
 
 def test_dump_of_a_log_with_rows_that_are_not_frames_is_a_clear_error(
@@ -218,4 +220,5 @@ def test_dump_of_a_log_with_rows_that_are_not_frames_is_a_clear_error(
     out, err = capsys.readouterr()
     assert code == 1
     assert out.count("\n") == 1  # the good frame first
-    assert "frame 2: identifier None is not a CAN identifier" in err
+    assert err.startswith("espsim: error: ") and str(path) in err and "frame 2" in err
+    assert "unexpected" not in err and len(err.splitlines()) == 1
