@@ -110,8 +110,11 @@ def read_log(path: Path) -> Iterator[can.Message]:
 
 
 def _not_a_frame(msg: can.Message) -> str | None:
-    ident, data, stamp = msg.arbitration_id, msg.data, msg.timestamp
-    if not isinstance(ident, numbers.Integral) or not 0 <= ident <= 0x1FFFFFFF:
+    # typed as python-can types them; a reader can return anything (SQLite: NULL, text)
+    ident: object = msg.arbitration_id
+    data: object = msg.data
+    stamp: object = msg.timestamp
+    if not isinstance(ident, numbers.Integral) or not 0 <= int(ident) <= 0x1FFFFFFF:
         return f"identifier {ident!r} is not a CAN identifier"
     if not isinstance(data, bytes | bytearray) or len(data) > MAX_FRAME_BYTES:
         return f"data {data!r:.40} is not 0..{MAX_FRAME_BYTES} bytes"
