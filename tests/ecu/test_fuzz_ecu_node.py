@@ -42,6 +42,13 @@ ALLOWED = {
 }
 """The state machine of an enabled ESP (``EspFunction._update_state``): never back to Init;
 Fault only on a bug (asserted not to happen); Off only when disabled."""
+REJECTS = {
+    MessageStatus.WRONG_CRC,
+    MessageStatus.WRONG_DLC,
+    MessageStatus.REPEATED,
+    MessageStatus.WRONG_SEQUENCE,
+    MessageStatus.OUT_OF_RANGE,
+}
 REQUEST_MAX = CODEC.network.message("ESP_BrakeRequest").signal("BrkReq_PressureFL").maximum
 
 
@@ -80,12 +87,12 @@ def _one_batch(seed: int, weights: list[int], tally: Tally) -> None:
                 assert all(math.isfinite(x) for x in (out.yaw_moment_nm, out.side_slip_rad))
             while (sent := attacker.recv(0.0)) is not None:  # what the ECU put on the bus
                 verdict = heard.receive(sent, now)
-                assert verdict in (MessageStatus.OK, MessageStatus.LOST_FRAMES), verdict
+                assert verdict not in REJECTS, verdict
         summary = ecu.rx.summary()
         assert offered(summary) == len(frames)
         for counts in summary["messages"].values():  # type: ignore[attr-defined]
             for verdict, n in counts.items():
-                if verdict not in ("status", "lost_frames"):
+                if type(n) is int and verdict != "lost_frames":
                     tally.see(verdict, n)
     tally.examples += 1
 

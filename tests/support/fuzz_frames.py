@@ -180,7 +180,7 @@ def offered(rx_summary: dict[str, object]) -> int:
     assert isinstance(messages, dict)
     for counts in messages.values():
         for verdict, n in counts.items():
-            if verdict not in ("status", "lost_frames", "timeout"):
+            if type(n) is int and verdict not in ("lost_frames", "timeout"):
                 total += n
     unknown = rx_summary["unknown_frames"]
     assert isinstance(unknown, dict)
