@@ -30,10 +30,12 @@ COMPILED = [
     # the codec: every frame
     "dbc/codec.py",
     "dbc/e2e.py",
+    "dbc/e2e_sm.py",
     "dbc/errors.py",
     "dbc/network.py",
     "dbc/raw.py",
     "dbc/receive.py",
+    "dbc/secoc.py",
     "dbc/spec.py",
     "dbc/transmit.py",
     "dbc/units.py",

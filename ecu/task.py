@@ -3,8 +3,11 @@
 With ``sync_on`` (e.g. ``IMU_YawRateAccel``) the task runs as soon as that message arrives, as
 ECUs synchronise their task to a sensor cluster; the 10 ms grid (stretched by 20 %) is the
 fallback when it does not come. Without it the task is purely time-triggered. The compute time
-of every cycle is measured; a cycle that takes longer than its period, or starts a period late,
-is a deadline overrun.
+of every cycle is measured; a cycle that takes longer than its period, or starts more than a
+period late, is a deadline overrun. "Late" is measured against the time grid and against the
+previous cycle's start: a task synced to a frame that was stalled (a stopped process, a frozen
+scheduler) starts its next cycle on the first frame it takes, on time for the grid, but the
+gap since its last cycle shows the cycles that never ran (``missed_cycles``).
 
 Shared by espsim's ECU node (:class:`espsim.ecu.node.EcuNode`) and the FMU ECU node
 (:class:`espsim.hil.fmi.node.FmuEcuNode`): a subclass implements :meth:`PeriodicTask.run_cycle`
@@ -18,6 +21,7 @@ import logging
 import can
 
 from espsim.dbc import Codec
+from espsim.dbc.secoc import SecOcSender
 from espsim.dbc.spec import MessageSpec
 
 log = logging.getLogger(__name__)
@@ -61,8 +65,14 @@ class PeriodicTask:
         """A usable sync frame arrived since the last poll."""
         self._last_sync: float | None = None
         """``now`` of the poll that took the last sync frame."""
+        self.missed_cycles = 0
+        """Cycles that never ran: a gap between two cycle starts of more than two periods."""
+        self.longest_gap_s = 0.0
+        """The longest time between two cycle starts, s."""
         self._overrun_flag = False
         self._max_since_monitor = 0.0
+        self.authenticator: SecOcSender | None = None
+        """With ``--auth-key``: sends each secured PDU's authenticator right after it."""
 
     def poll(self, now: float) -> None:
         """Take pending frames; run the 10 ms cycle when it is due (or, with ``sync_on``, as
@@ -85,10 +95,17 @@ class PeriodicTask:
         if now + 1e-9 < self._next_cycle:
             return
         late = now - self._next_cycle
-        if late > self.period_s:  # a whole period missed: the deadline has passed
-            missed = int(late // self.period_s)
-            self._count_overrun(now, missed, f"started {late * 1000:.1f} ms late")
-            self._next_cycle += self.period_s * missed
+        behind = late  # against the grid, and against the last cycle (a stalled synced task)
+        if self._last_cycle is not None:
+            gap = now - self._last_cycle
+            self.longest_gap_s = max(self.longest_gap_s, gap)
+            behind = max(behind, gap - self.period_s)
+        if behind > self.period_s:  # a whole period missed: the deadline has passed
+            missed = int(behind // self.period_s)
+            self.missed_cycles += missed
+            self._count_overrun(now, missed, f"started {behind * 1000:.1f} ms late")
+        if late > self.period_s:  # the grid skips the cycles that did not run
+            self._next_cycle += self.period_s * int(late // self.period_s)
         self._next_cycle += self.period_s * (SYNC_FALLBACK if self._sync_id is not None else 1.0)
         self._last_cycle = now
         self.run_cycle(now)
@@ -129,6 +146,25 @@ class PeriodicTask:
             self.send_errors += 1
             return
         self.sent[spec.name] = self.sent.get(spec.name, 0) + 1
+        if self.authenticator is not None:
+            self._authenticate(msg, now)
+
+    def _authenticate(self, msg: can.Message, now: float) -> None:
+        """Send the authenticator of ``msg`` if it is a secured PDU."""
+        assert self.authenticator is not None
+        auth = self.authenticator.authenticate(msg.arbitration_id, msg.data)
+        if auth is None:
+            return
+        frame = can.Message(
+            arbitration_id=auth[0], data=auth[1], is_extended_id=False, timestamp=now
+        )
+        try:
+            self.bus.send(frame)
+        except can.CanError:
+            self.send_errors += 1
+            return
+        name = self.authenticator.auth_name(msg.arbitration_id)
+        self.sent[name] = self.sent.get(name, 0) + 1
 
     def cycle_done(self, now: float, elapsed: float) -> None:
         """Record a cycle that took ``elapsed`` s of compute time."""
@@ -162,6 +198,8 @@ class PeriodicTask:
         return {
             "cycles": self.cycles,
             "deadline_overruns": self.overruns,
+            "missed_cycles": self.missed_cycles,
+            "longest_gap_ms": self.longest_gap_s * 1000,
             "cycle_ms": {
                 "median": pct(0.5),
                 "p99": pct(0.99),

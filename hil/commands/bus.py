@@ -93,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except OSError as exc:
         raise ParameterError(f"{args.host}:{args.port}", "", bind_problem(exc, args.port)) from None
+    done = stop_on_signals()
     tap = None
     if args.record is not None:
         from espsim.hil.bus.tap import FrameTap
@@ -100,14 +101,13 @@ def run(args: argparse.Namespace) -> int:
 
         writer = open_log(args.record)
         assert writer is not None
-        tap = FrameTap(args.record_channel, writer)
+        tap = FrameTap(args.record_channel, writer, on_failure=done.set)  # a full disk: stop
         server.taps.append(tap)
     print(
         f"espsim bus listening on {server.host}:{server.port}"
         + (f", bus model at {args.bitrate} bit/s" if args.bitrate else ""),
         flush=True,
     )
-    done = stop_on_signals()
     server.start()
     try:
         while not done.wait(args.stats_interval or 3600.0):
@@ -120,6 +120,9 @@ def run(args: argparse.Namespace) -> int:
             tap.stop()
             stats["recorded_frames"] = tap.frames
         print(json.dumps({"final": stats}), file=sys.stderr, flush=True)
+    if tap is not None and tap.error is not None:
+        print(f"espsim: error: --record {args.record}: {tap.error}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -1,9 +1,10 @@
 """Reading a bus log for ``espsim dump --file``: every problem with the file (missing, not a
-regular file, an unknown format, truncated or garbage content) is one
-:class:`~dbc.errors.ParameterError` naming the file and the frame where reading stopped."""
+regular file, an unknown format, truncated or garbage content, a row that is not a CAN frame)
+is one :class:`LogFileError` naming the file and the frame where reading stopped."""
 
 from __future__ import annotations
 
+import numbers
 import stat
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,6 +13,14 @@ import can
 from can.io.player import MESSAGE_READERS
 
 from espsim.dbc.errors import ParameterError
+
+class LogFileError(ParameterError):
+    """A log file that cannot be read to its end (a :class:`~dbc.errors.ParameterError`: the
+    file, and the frame where there is one)."""
+
+
+MAX_FRAME_BYTES = 64
+"""A CAN FD frame's most data bytes: a logged frame with more is not a frame."""
 
 COMPRESSED = ".gz"
 """python-can reads ``NAME.log.gz`` (any text format, gzip-compressed) too."""
@@ -23,7 +32,7 @@ def log_format(path: Path) -> str:
     ext = suffixes[0].lower() if suffixes else ""
     if ext not in MESSAGE_READERS:
         known = ", ".join(sorted(MESSAGE_READERS))
-        raise ParameterError(
+        raise LogFileError(
             str(path), "", f"unknown log format {ext or '(no extension)'!r}; dump reads {known}"
         )
     return ext
@@ -36,25 +45,28 @@ def read_log(path: Path) -> Iterator[can.Message]:
     try:
         info = path.stat()
     except FileNotFoundError:
-        raise ParameterError(name, "", "no such file") from None
+        raise LogFileError(name, "", "no such file") from None
     except OSError as exc:
-        raise ParameterError(name, "", f"cannot read: {exc.strerror or exc}") from None
+        raise LogFileError(name, "", f"cannot read: {exc.strerror or exc}") from None
     if not stat.S_ISREG(info.st_mode):
         what = "a directory" if stat.S_ISDIR(info.st_mode) else "not a regular file"
-        raise ParameterError(name, "", f"{what}; give a log file")
+        raise LogFileError(name, "", f"{what}; give a log file")
     kind = log_format(path)
     count = 0
     try:
         with can.LogReader(name) as reader:
             for msg in reader:
+                problem = not_a_frame(msg)
+                if problem:
+                    raise LogFileError(name, "", f"frame {count + 1}: {problem}")
                 count += 1
                 yield msg
-    except (ParameterError, GeneratorExit):
+    except (LogFileError, GeneratorExit):
         raise
     except PermissionError:
-        raise ParameterError(name, "", "cannot read: permission denied (check its mode)") from None
+        raise LogFileError(name, "", "cannot read: permission denied (check its mode)") from None
     except Exception as exc:  # every reader fails in its own way on a bad file
-        raise ParameterError(name, "", bad_content(kind, count, exc)) from None
+        raise LogFileError(name, "", bad_content(kind, count, exc)) from None
 
 
 def bad_content(kind: str, count: int, exc: Exception) -> str:
@@ -65,3 +77,18 @@ def bad_content(kind: str, count: int, exc: Exception) -> str:
         why = f"{type(exc).__name__}: {exc}"
     where = f"at frame {count + 1}, after {count} good ones" if count else "at its start"
     return f"not a valid {kind} log {where} (truncated, or not a {kind} file?): {why}"
+
+
+def not_a_frame(msg: can.Message) -> str | None:
+    """Why a logged row is not a CAN frame, or None (python-can's SQLite reader returns rows
+    of any type: NULL, text)."""
+    ident: object = msg.arbitration_id  # typed as python-can types them; may be anything
+    data: object = msg.data
+    stamp: object = msg.timestamp
+    if not isinstance(ident, numbers.Integral) or not 0 <= int(ident) <= 0x1FFFFFFF:
+        return f"identifier {ident!r} is not a CAN identifier"
+    if not isinstance(data, bytes | bytearray) or len(data) > MAX_FRAME_BYTES:
+        return f"data {data!r:.40} is not 0..{MAX_FRAME_BYTES} bytes"
+    if not isinstance(stamp, numbers.Real):
+        return f"timestamp {stamp!r:.40} is not a number"
+    return None

@@ -8,7 +8,11 @@ from typing import Any
 
 import can
 
-from espsim.hil.commands.options import add_bus_arguments, add_scenario_arguments
+from espsim.hil.commands.options import (
+    add_auth_argument,
+    add_bus_arguments,
+    add_scenario_arguments,
+)
 
 HOLD_LIMIT_S = 60.0
 """s: how long --hold keeps the car on the bus without being stopped."""
@@ -51,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="busy-wait the last 0.3 ms before each frame is due, so frames leave on time "
         "(default: on; about 12%% of a core)",
     )
+    add_auth_argument(parser, "the HCU and the EMS obey only verified requests")
     add_bus_arguments(parser)
     parser.set_defaults(func=run)
 
@@ -65,13 +70,20 @@ def run(args: argparse.Namespace) -> int:
     from espsim.plant.vehicle import load_vehicle
 
     stop = stop_on_signals()
+    auth_key = checked_key(args.auth_key)
     scenario, vehicle = on_road(load_scenario(args.scenario), load_vehicle(args.vehicle), args.mu)
     duration = args.duration if args.duration is not None else scenario.duration_s
     bus = open_bus(args)
     try:
         codec = Codec()
         plant = build_plant(
-            vehicle, scenario.driver(vehicle), bus, codec, seed=args.seed, truth_until_s=duration
+            vehicle,
+            scenario.driver(vehicle),
+            bus,
+            codec,
+            seed=args.seed,
+            truth_until_s=duration,
+            auth_key=auth_key,
         )
         node, sim, truth = plant.node, plant.sim, plant.truth
         assert truth is not None
@@ -80,11 +92,11 @@ def run(args: argparse.Namespace) -> int:
             wait_for_frame(bus, codec.network.message(args.start_on).frame_id, stop)
             announce("espsim plant started")  # a supervisor waiting for an external ECU
         clock = RealTimeClock()
-        run_realtime([node], duration, stop, clock, spin=args.spin)
+        run_realtime([node], duration, stop, clock, spin=args.spin, watch=bus)
         simulated = sim.t
         if args.hold and not stop.is_set():
             announce("espsim plant done")
-            run_realtime([node], duration + HOLD_LIMIT_S, stop, clock, spin=args.spin)
+            run_realtime([node], duration + HOLD_LIMIT_S, stop, clock, spin=args.spin, watch=bus)
     finally:
         bus.shutdown()
     if args.truth is not None:
@@ -96,9 +108,29 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def checked_key(path: str | None) -> Path | None:
+    """``--auth-key`` as a path, its key checked (a clear error before the bus opens)."""
+    if path is None:
+        return None
+    from espsim.dbc.secoc import load_key
+
+    load_key(path)
+    return Path(path)
+
+
 def wait_for_frame(bus: can.BusABC, frame_id: int, stop: Any) -> None:
-    """Block until a frame with ``frame_id`` arrives (or ``stop`` is set)."""
+    """Block until a frame with ``frame_id`` arrives (or ``stop`` is set); a lost bus is an
+    error."""
+    import time
+
+    from espsim.hil.bus.liveness import BusWatch
+
+    watch = BusWatch(bus)
     while not stop.is_set():
-        msg = bus.recv(timeout=0.1)
+        watch.check(time.monotonic())
+        try:
+            msg = bus.recv(timeout=0.1)
+        except can.CanError as exc:
+            raise (watch.explain(exc) or exc) from None
         if msg is not None and msg.arbitration_id == frame_id:
             return

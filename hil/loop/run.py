@@ -10,8 +10,9 @@ from typing import Any
 
 from espsim.dbc.errors import ParameterError
 from espsim.dbc.limits import MAX_LOCKSTEP_DURATION_S, MIN_RUN_DURATION_S
+from espsim.hil.loop.interrupt import RunInterrupted, StopSignals
 from espsim.hil.loop.rig import LockstepRig, Setup
-from espsim.hil.report.recorder import open_log
+from espsim.hil.report.recorder import close_log, open_log
 from espsim.hil.report.trace import Trace, TruthTrace
 
 
@@ -65,12 +66,20 @@ class RunResult:
     """The bus server's counts (process runs on the built-in server)."""
     ecu_cycle_times_s: list[float] = field(default_factory=list)
     """Every ECU cycle's compute time (lockstep runs)."""
+    interrupted: str | None = None
+    """The signal that stopped the run early (``SIGTERM``, ...), None if none did."""
+    error: str | None = None
+    """What stopped the run or spoiled its output (the log could not be written), if so."""
 
 
-def run_lockstep(cfg: RunConfig) -> RunResult:
-    """Plant, ECU (unless ``esp`` is off) and a recorder in one process, stepped at 1 ms;
-    at most :data:`~dbc.limits.MAX_LOCKSTEP_DURATION_S` of simulated time (the trace is kept
-    in memory)."""
+def run_lockstep(cfg: RunConfig, signals: StopSignals | None = None) -> RunResult:
+    """Plant, ECU (unless ``esp`` is off) and a recorder in one process, stepped at 1 ms; at
+    most :data:`~dbc.limits.MAX_LOCKSTEP_DURATION_S` of simulated time (the trace is kept in
+    memory).
+
+    With ``signals`` (installed by the caller) a stop signal ends the run where it is; a log
+    that cannot be written (a full disk) ends it at the next step. The result says which
+    (:attr:`RunResult.interrupted`, :attr:`RunResult.error`)."""
     if not MIN_RUN_DURATION_S <= cfg.duration <= MAX_LOCKSTEP_DURATION_S:
         raise ParameterError(
             "duration_s",
@@ -78,15 +87,27 @@ def run_lockstep(cfg: RunConfig) -> RunResult:
             f"{cfg.duration!r} is outside {MIN_RUN_DURATION_S:g}–{MAX_LOCKSTEP_DURATION_S:g} s "
             "of a lockstep run",
         )
+    signals = signals or StopSignals()
     writer = open_log(cfg.log_path)
+    error = None
     try:
         with LockstepRig(cfg, bus=cfg.bus, writer=writer) as rig:
+            recorder = rig.recorder
             start = time.perf_counter()
-            rig.run(cfg.duration)
+            try:
+                with signals.armed():
+                    if writer is None or recorder is None:
+                        rig.run(cfg.duration)
+                    else:  # stop when the log cannot be written
+                        failed = lambda _: recorder.write_error is not None  # noqa: E731
+                        rig.runner.run(cfg.duration, until=failed)
+            except RunInterrupted:
+                pass  # signals.signum says which
             wall = time.perf_counter() - start
+            if recorder is not None:
+                error = recorder.write_error
     finally:
-        if writer is not None:
-            writer.stop()
+        error = close_log(writer) if error is None else error
     result = RunResult(
         "lockstep",
         rig.trace,
@@ -96,6 +117,20 @@ def run_lockstep(cfg: RunConfig) -> RunResult:
         wall,
         rig.sim.t,
         ecu_cycle_times_s=list(rig.ecu.cycle_times_s),
+        interrupted=signals.name,
+        error=None if error is None else f"{cfg.log_path}: {error}",
     )
-    result.evaluation = cfg.scenario.evaluate(rig.trace, rig.truth, cfg.vehicle)
+    result.evaluation = evaluate(cfg, result)
     return result
+
+
+def evaluate(cfg: RunConfig, result: RunResult) -> dict[str, Any]:
+    """The scenario's metrics of ``result``. A run stopped early (a signal, a write failure)
+    may be too short to evaluate (no steering yet, no IMU frame): then it has none (and no
+    verdict); a complete run that cannot be evaluated is an error."""
+    try:
+        return cfg.scenario.evaluate(result.trace, result.truth, cfg.vehicle)
+    except (ValueError, IndexError, ZeroDivisionError):
+        if result.interrupted is None and result.error is None:
+            raise
+        return {}

@@ -32,11 +32,19 @@ class CycleStats(TypedDict):
     max: float | None
 
 
-class EcuReport(TypedDict):
+class _EcuReport(TypedDict):
     deadline_overruns: int | None
     cycle_ms: CycleStats | None
     dtcs: list[dict[str, Any]]
     fault: str | None
+
+
+class EcuReport(_EcuReport, total=False):
+    """The ECU's timing, DTCs and fault; with an espsim ECU also the cycles that never ran (a
+    stalled process: ``missed_cycles``) and the longest time between two cycle starts (ms)."""
+
+    missed_cycles: int
+    longest_gap_ms: float
 
 
 class _RunReport(TypedDict):
@@ -64,11 +72,17 @@ class _RunReport(TypedDict):
 
 
 class RunReport(_RunReport, total=False):
-    """A run's report; ``espsim run`` adds where it wrote its files."""
+    """A run's report; ``espsim run`` adds where it wrote its files; with authentication on
+    the HCU's and EMS's verdicts per secured message (``authentication``)."""
 
+    authentication: dict[str, dict[str, int]]
     log: str
     report: str
     metrics_file: str
+    interrupted: str
+    """The signal that stopped the run early (``SIGTERM``, ...)."""
+    error: str
+    """What failed: the log or the report could not be written (a full disk, ...)."""
 
 
 def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
@@ -86,9 +100,18 @@ def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
         entry["missing"] = max(0, entry["sent"] - entry["received"])
         frames[name] = cast(FrameCounts, entry)
     ecu = result.ecu or {}
+    ecu_report: EcuReport = {
+        "deadline_overruns": ecu.get("deadline_overruns"),
+        "cycle_ms": ecu.get("cycle_ms"),
+        "dtcs": ecu.get("dtcs", []),
+        "fault": ecu.get("fault"),
+    }
+    if "missed_cycles" in ecu:
+        ecu_report["missed_cycles"] = ecu["missed_cycles"]
+        ecu_report["longest_gap_ms"] = ecu["longest_gap_ms"]
     evaluation = dict(result.evaluation)
     verdict = evaluation.pop("verdict", None)
-    return {
+    report: RunReport = {
         "scenario": cfg.scenario.name,
         "maneuver": cfg.scenario.maneuver,
         "mode": result.mode,
@@ -101,18 +124,16 @@ def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
         "metrics": _finite(evaluation),
         "verdict": verdict,
         "frames": frames,
-        "ecu": {
-            "deadline_overruns": ecu.get("deadline_overruns"),
-            "cycle_ms": ecu.get("cycle_ms"),
-            "dtcs": ecu.get("dtcs", []),
-            "fault": ecu.get("fault"),
-        },
+        "ecu": ecu_report,
         "hcu_releases": result.plant.get("hcu_releases", []),
         "bus": result.bus,
         "wall_time_s": result.wall_s,
         "simulated_time_s": result.simulated_s,
         "real_time_factor": result.simulated_s / result.wall_s if result.wall_s > 0 else None,
     }
+    if "authentication" in result.plant:  # only with authentication on: other digests stay
+        report["authentication"] = result.plant["authentication"]
+    return report
 
 
 def _finite(values: dict[str, Any]) -> dict[str, Any]:
