@@ -172,15 +172,19 @@ class FrameSource:
         return self.tx.encode_raw(spec.name, raw=raw, counter=counter)
 
 
+_NOT_FRAMES = frozenset({"lost_frames", "timeout", "no new data", "e2e_invalid_entries"})
+
+
 def offered(rx_summary: dict[str, object]) -> int:
-    """Frames a receiver's summary accounts for: every verdict of every message (timeouts are
-    events, not frames), unknown IDs, error and remote frames."""
+    """Frames a receiver's summary accounts for: every verdict of every message (timeouts and
+    E2E "no new data" checks are events, not frames; the state machine's entries into
+    INVALID too), unknown IDs, error and remote frames."""
     total = 0
     messages = rx_summary["messages"]
     assert isinstance(messages, dict)
     for counts in messages.values():
         for verdict, n in counts.items():
-            if type(n) is int and verdict not in ("lost_frames", "timeout"):
+            if type(n) is int and verdict not in _NOT_FRAMES:
                 total += n
     unknown = rx_summary["unknown_frames"]
     assert isinstance(unknown, dict)
