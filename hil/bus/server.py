@@ -162,6 +162,7 @@ class BusServer(Sessions):
                 name: {
                     "frames_in": c.frames_in,
                     "frames_out": c.frames_out,
+                    "bus_frames": c.bus_frames,
                     "error_frames": wires[name].error_frames if name in wires else 0,
                     "bus_load": wires[name].load() if name in wires else None,
                 }

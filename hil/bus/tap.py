@@ -1,10 +1,15 @@
 """Recording inside the bus server: every frame it delivers on one channel, to a python-can
 writer (``espsim bus --record FILE``). No client socket, no thread: the server's own loop
-writes each frame as it hands it to the clients, with the same timestamp."""
+writes each frame as it hands it to the clients, with the same timestamp. The file is flushed
+every :data:`FLUSH_S` of frame time, so a server killed with SIGKILL leaves a log of whole lines
+missing at most the last ``FLUSH_S``."""
 
 from __future__ import annotations
 
 import can
+
+FLUSH_S = 0.02
+"""s of frame time between two flushes of the writer's file (a SIGKILL loses at most this)."""
 
 
 class FrameTap:
@@ -14,6 +19,8 @@ class FrameTap:
         self.channel = channel
         self.writer = writer
         self.frames = 0
+        self._flushed: float | None = None
+        """Frame time (s) of the last flush."""
 
     def __call__(
         self, channel: str, arbitration_id: int, extended: bool, data: bytes, stamp: float
@@ -30,6 +37,11 @@ class FrameTap:
                 channel=channel,
             )
         )
+        if self._flushed is None or stamp - self._flushed >= FLUSH_S:
+            self._flushed = stamp
+            file = getattr(self.writer, "file", None)  # python-can's file writers have one
+            if file is not None:
+                file.flush()
 
     def stop(self) -> None:
         """Flush and close the writer (after the server has stopped)."""

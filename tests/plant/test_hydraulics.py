@@ -166,8 +166,9 @@ def test_a_controlled_wheel_below_the_driver_rebuilds_through_the_inlet_valve() 
     assert phases[0][0] == BUILD
 
 
-def test_failsafe_returns_every_wheel_to_the_drivers_pressure_after_50_ms() -> None:
-    """FL dumped below the driver, FR pumped above: 50 ms after the last valid request all four
+def test_failsafe_returns_every_wheel_to_the_drivers_pressure_after_the_timeout() -> None:
+    """FL dumped below the driver, FR pumped above: 30 ms (the sedan's ``request_timeout_s``,
+    3 cycles) after the last valid request all four
     wheels go back to the master-cylinder pressure; nothing the ESP built stays."""
     vehicle = load_vehicle("sedan")
     sim = PlantSimulation(vehicle, DriverInput("braking", 20.0, 3.0, brake_bar=lambda t: 60.0))
@@ -180,11 +181,13 @@ def test_failsafe_returns_every_wheel_to_the_drivers_pressure_after_50_ms() -> N
         sim.advance_to(last + 0.01)
     assert sim.pressures[0] == 5.0 and sim.pressures[1] == 110.0
     assert sim.pressures[2:] == (60.0, 60.0)
-    sim.advance_to(last + 0.05)
-    assert not sim.watchdog.failsafe and sim.pressures[0] == 5.0  # 50 ms: still controlled
-    sim.advance_to(last + 0.052)
+    timeout = vehicle.hydraulics.request_timeout_s
+    assert timeout == 0.03
+    sim.advance_to(last + timeout)
+    assert not sim.watchdog.failsafe and sim.pressures[0] == 5.0  # 30 ms: still controlled
+    sim.advance_to(last + timeout + 0.002)
     assert sim.watchdog.failsafe
-    assert sim.watchdog.events == [pytest.approx(last + 0.051, abs=1e-9)]
+    assert sim.watchdog.events == [pytest.approx(last + timeout + 0.001, abs=1e-9)]
     assert sim.valve_phases() == (BUILD,) * 4
     sim.advance_to(last + 1.0)
     assert sim.pressures == (60.0,) * 4

@@ -100,7 +100,7 @@ def test_sensor_frames_show_a_left_turn(rig: tuple[PlantNode, Listener, Lockstep
     assert imu["IMU_YawRate"] == pytest.approx(expected, abs=3 * 0.573 + 0.2)
 
 
-def test_brake_request_builds_pressure_and_is_released_50ms_after_the_last(
+def test_brake_request_builds_pressure_and_is_released_30ms_after_the_last(
     rig: tuple[PlantNode, Listener, LockstepRunner],
 ) -> None:
     node, listener, runner = rig
@@ -113,8 +113,10 @@ def test_brake_request_builds_pressure_and_is_released_50ms_after_the_last(
     last_request = max(t for t in (k * 0.001 for k in range(501)) if round(t * 1000) % 10 == 5)
     received = node.sim.watchdog.last_valid_s
     assert received == pytest.approx(last_request + 0.001)  # heard on the plant's next tick
-    # released on the first 1 ms step more than 50 ms after the last valid request
-    assert node.sim.watchdog.events == [pytest.approx(received + 0.051, abs=1e-9)]
+    # released on the first 1 ms step more than the timeout (30 ms) after the last valid request
+    timeout = node.sim.vehicle.hydraulics.request_timeout_s
+    assert timeout == 0.03
+    assert node.sim.watchdog.events == [pytest.approx(received + timeout + 0.001, abs=1e-9)]
     assert node.sim.pressures == (0.0, 0.0, 0.0, 0.0)
     hcu = [(t, v) for t, v in listener.heard["HCU_BrakePressure"] if t > last_request + 0.06]
     assert all(v["HCU_FailSafe"] == 1 for _, v in hcu)
@@ -202,7 +204,7 @@ def test_a_controlled_wheel_goes_below_and_above_the_driver_and_failsafe_returns
     braking: tuple[PlantNode, Listener, LockstepRunner],
 ) -> None:
     """FL dumped to 10 bar and FR pumped to 100 bar while the driver holds 60 bar; RL and RR
-    stay with the driver. 50 ms after the last valid request every wheel is back with the
+    stay with the driver. 30 ms after the last valid request every wheel is back with the
     driver (nothing the ESP built stays) and the HCU frame says FailSafe."""
     node, listener, runner = braking
     runner.run(0.5)
@@ -220,7 +222,8 @@ def test_a_controlled_wheel_goes_below_and_above_the_driver_and_failsafe_returns
     runner.run(0.3)
     received = sim.watchdog.last_valid_s
     assert received is not None and received < 1.0
-    assert sim.watchdog.events == [pytest.approx(received + 0.051, abs=1e-9)]
+    timeout = sim.vehicle.hydraulics.request_timeout_s
+    assert sim.watchdog.events == [pytest.approx(received + timeout + 0.001, abs=1e-9)]
     assert sim.pressures == (DRIVER_BAR,) * 4
     late = [v for t, v in listener.heard["HCU_BrakePressure"] if t > received + 0.06]
     assert late and all(v["HCU_FailSafe"] == 1 for v in late)
