@@ -6,11 +6,12 @@ Separate processes — espsim's nodes, ``python -m can.logger``, ``python -m can
 bus, so one server carries many independent buses.
 
 It follows python-can's client exactly (the lines: :mod:`espsim.hil.bus.protocol`): each
-handshake reply alone, no frame before ``rawmode`` is acknowledged. A frame goes to every other
-client on its channel (like SocketCAN, not back to its sender): in raw mode all of them, in BCM
-mode (the daemon's default after ``open``) those its filters pass (:mod:`espsim.hil.bus.session`,
-:mod:`espsim.hil.bus.bcm`). Cyclic sends, throttles and statistics run on the server's
-``clock`` (a test may pass its own and step it, then :meth:`BusServer.wake` the loop).
+handshake reply alone, no frame before ``rawmode`` is acknowledged nor in the 20 ms after it
+(frames wait). A frame goes to every other client on its channel (like SocketCAN, not back
+to its sender): in raw mode all of them, in BCM mode (the daemon's default after ``open``)
+those its filters pass (:mod:`espsim.hil.bus.session`, :mod:`espsim.hil.bus.bcm`). Cyclic
+sends, throttles and statistics run on the server's ``clock`` (a test may pass its own and
+step it, then :meth:`BusServer.wake` the loop).
 
 Frames are timestamped when the kernel received them (``SO_TIMESTAMPNS`` on Linux), not when
 the server got round to reading them: a server woken late by the scheduler does not shift the
@@ -237,6 +238,10 @@ class BusServer(Sessions):
             waits.append(at - now)
         if self._accept_resume is not None:
             waits.append(self._accept_resume - time.monotonic())
+        mono = time.monotonic()
+        held = [c.hold_until for c in self._clients.values() if c.outbuf and c.hold_until > mono]
+        if held:  # output held after a rawmode reply: flush it when the hold ends
+            waits.append(min(held) - mono)
         return max(0.0, min(waits)) if waits else 0.5
 
     def _accept(self) -> None:
@@ -345,7 +350,7 @@ class BusServer(Sessions):
         self._flush(client)
 
     def _flush(self, client: Client) -> None:
-        if not client.outbuf:
+        if not client.outbuf or client.hold_until > time.monotonic():
             return
         try:
             sent = client.sock.send(client.outbuf)

@@ -10,6 +10,7 @@ filters, as the daemon's closing of its BCM socket does.
 from __future__ import annotations
 
 import socket
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,6 +19,10 @@ from espsim.hil.bus import protocol
 from espsim.hil.bus.bcm import Bcm
 from espsim.hil.bus.wire import Wire
 
+RAW_SETTLE_S = 0.02
+"""s frames wait after the ``< ok >`` to ``rawmode``: python-can's client reads that reply with
+one ``recv()`` and fails when the first frame came with it (on a busy bus, 1 connection in
+about 10 under load)."""
 MAX_QUEUED = 10_000
 """Frames of one client waiting for the modelled wire (more are refused, like the kernel's
 full transmit queue)."""
@@ -46,6 +51,9 @@ class Client:
     """Frames of this client waiting for the modelled wire."""
     tx_dropped: int = 0
     """Frames refused because :attr:`queued` was full (the kernel's ENOBUFS)."""
+    hold_until: float = 0.0
+    """``time.monotonic()`` until which output waits: :data:`RAW_SETTLE_S` after the
+    ``rawmode`` reply."""
 
     @property
     def name(self) -> str:
@@ -101,6 +109,8 @@ class Sessions:
             if command.mode == "control" and client.stat_interval > 0:
                 client.stat_next = now + client.stat_interval
             self._reply(client, protocol.OK)
+            if command.mode == "raw":
+                client.hold_until = time.monotonic() + RAW_SETTLE_S
         elif isinstance(command, protocol.Statistics):
             client.stat_interval = command.interval
             client.stat_next = now + command.interval if command.interval > 0 else None

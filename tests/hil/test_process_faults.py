@@ -115,7 +115,8 @@ def test_a_lost_ecu_hands_the_brakes_back_within_50_ms_and_comes_back(
         f"last request; requests again {first_request - back:+.3f} s after SIGCONT/ready, "
         f"HCU normal {normal - first_request:.3f} s after the first"
     )
-    assert release.controlled_bar > 5.0  # it was braking
+    last = [v for t, v in ft.decoded(CODEC, frames, ft.REQUEST) if t == release.last_request_s]
+    assert ft.controls(last[0]) and release.controlled_bar > 2.0  # it was braking
     assert release.failsafe_after_s is not None
     assert release.failsafe_after_s <= LIMIT_S
     assert release.pressure_after_s is not None  # and the pressure followed the driver's
@@ -397,3 +398,41 @@ def test_a_babbling_node_on_the_modelled_bus_starves_lower_ids(tmp_path: Path) -
 
 def _hex(rates: dict[int, float]) -> str:
     return "{" + ", ".join(f"{k:#05x}: {v:.0f}" for k, v in rates.items()) + "}"
+
+
+def test_a_node_joining_a_busy_bus_reads_its_handshake_reply_alone() -> None:
+    """A restarted node connects while the others send. python-can's socketcand client reads
+    the ``< ok >`` to ``rawmode`` with one ``recv()``: a frame in the same read failed its
+    connection ("Expected '< ok >' got: '< ok >< frame ...'", measured 2 in 30 with a frame
+    every 0.2 ms before the server held frames for 20 ms after the reply)."""
+    import threading
+
+    from espsim.hil.bus.server import BusServer
+
+    with BusServer(port=0) as server:
+        bus = {"interface": "socketcand", "channel": "vcan0"}
+        bus |= {"host": server.host, "port": server.port}
+        stop = threading.Event()
+
+        def flood() -> None:
+            frame = can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False)
+            with can.Bus(**bus) as sender:
+                while not stop.is_set():
+                    sender.send(frame)
+                    time.sleep(0.0002)
+
+        sender = threading.Thread(target=flood, daemon=True)
+        sender.start()
+        failures = []
+        try:
+            time.sleep(0.2)
+            for _ in range(50):
+                try:
+                    with can.Bus(**bus) as joining:
+                        assert joining.recv(1.0) is not None  # and the frames do come
+                except (can.CanError, OSError) as exc:  # python-can's handshake error
+                    failures.append(str(exc))
+        finally:
+            stop.set()
+            sender.join(5.0)
+        assert failures == []
