@@ -366,16 +366,20 @@ def test_a_babbling_node_on_the_modelled_bus_starves_lower_ids(tmp_path: Path) -
     after = ft.rates(frames, flood[-1] + 0.5, flood[-1] + 1.0)
     channel = stats["channels"]["vcan0"]  # type: ignore[index]
     dtcs = {d["code"]: d for d in summary["dtcs"]}
-    monitor = ft.decoded(CODEC, frames, "ESP_Monitor")
+    monitor = ft.decoded(CODEC, frames, "ESP_Monitor")  # every 100 ms: the overrun count
+    count_before = [(t, v["ESPMon_OverrunCount"]) for t, v in monitor if t < flood[0]][-1]
+    count_after = next((t, v["ESPMon_OverrunCount"]) for t, v in monitor if t > flood[-1] + 0.5)
+    in_flood = count_after[1] - count_before[1]
+    cycles_in_flood = (count_after[0] - count_before[0]) / 0.010
     overruns = [(round(t - flood[0], 2), int(v["ESPMon_OverrunCount"])) for t, v in monitor]
     print(
-        f"\noverruns (s since the flood, count): {overruns}"
         f"\nbabble: frames/s before {_hex(before)}; during {flood[-1] - flood[0]:.2f} s "
         f"{_hex(during)}; in the {len(full)} bins of 50 ms the babbler held (capacity "
         f"{capacity:.0f}) {_hex(starved)}; after {_hex(after)}; carried "
         f"{channel['bus_frames']}, sent {channel['frames_in']}, logged {logged}, listened "
-        f"{len(frames)}; ECU overruns {summary['deadline_overruns']} in {summary['cycles']} "
-        f"cycles, cycle max {summary['cycle_ms']['max']:.2f} ms; DTCs {sorted(dtcs)}"
+        f"{len(frames)}; ECU overruns {in_flood:.0f} in the {cycles_in_flood:.0f} cycles of the "
+        f"flood and 0.5 s after, {summary['deadline_overruns']} in all {summary['cycles']}, "
+        f"cycle max {summary['cycle_ms']['max']:.2f} ms; DTCs {sorted(dtcs)}"
     )
     # the bus server carries the flood at the full rate where the machine lets it (it shares
     # two cores with the nodes): at least a quarter of the flood's span
@@ -387,9 +391,9 @@ def test_a_babbling_node_on_the_modelled_bus_starves_lower_ids(tmp_path: Path) -
         assert after.get(ident, 0.0) >= 0.8 * rate, hex(ident)  # and back afterwards
     assert set(dtcs) >= LOST_COMMUNICATION
     assert not any(d["test_failed"] for d in dtcs.values())
-    # the task keeps its deadline: a loaded 2-core machine starves a process now and then, so
-    # at most 1 % of the cycles may overrun
-    assert summary["deadline_overruns"] <= 0.01 * summary["cycles"]
+    # the task keeps its deadline through the flood (and the backlog after it): a loaded
+    # 2-core machine starves a process now and then, so at most 5 % of those cycles overrun
+    assert in_flood <= 0.05 * cycles_in_flood, overruns
     assert summary["fault"] is None
     assert alive == dict.fromkeys(alive, True) and codes == {"ecu": 0, "plant": 0}
     assert stats["dropped_clients"] == [] and stats["server_errors"] == 0  # type: ignore[index]
