@@ -164,6 +164,9 @@ def test_a_lost_plant_makes_the_ecu_passive_with_its_dtcs_and_it_recovers(
     time.sleep(max(0.0, OUTAGE_S - (time.time() - fault)))
     back = _back(network, how, "plant")
 
+    def inputs_back(frames: list[ft.Frame]) -> float | None:  # the 5 lost-comm DTCs cleared
+        return next((t for t, v in _status(frames) if t > back and v["ESP_ActiveDTCs"] <= 1), None)
+
     def recovered(frames: list[ft.Frame]) -> float | None:
         return next(
             (
@@ -174,7 +177,10 @@ def test_a_lost_plant_makes_the_ecu_passive_with_its_dtcs_and_it_recovers(
             None,
         )
 
-    ready_at = network.wait_for(recovered, STARTUP_S, "the ECU Ready again, no DTC active")
+    comm_at = network.wait_for(inputs_back, STARTUP_S, "the lost-communication DTCs cleared")
+    # (at most one left: the steering-plausibility C0455 can stay failed for up to 23 s after
+    # the car came back, see the README)
+    ready_at = network.wait_for(recovered, 2 * STARTUP_S, "the ECU Ready again, no DTC active")
     frames = network.snapshot()
     lost = max(f.t for f in frames if f.arbitration_id in PLANT_IDS and f.t <= fault + 0.005)
     plant_back = min(f.t for f in frames if f.arbitration_id in PLANT_IDS and f.t > lost + 0.1)
@@ -191,7 +197,8 @@ def test_a_lost_plant_makes_the_ecu_passive_with_its_dtcs_and_it_recovers(
         f"\nplant {how}: Degraded {degraded_at - lost:.3f} s after its last frame, DTCs "
         f"{sorted(dtcs)} ({max(v['ESP_ActiveDTCs'] for v in away):.0f} active), "
         f"last controlling request {released:.3f} s after it, {len(passive)} passive ones; "
-        f"back to state {state:.0f} {ready_at - plant_back:.3f} s after its first frame "
+        f"inputs back {comm_at - plant_back:.3f} s, state {state:.0f} "
+        f"{ready_at - plant_back:.3f} s after its first frame "
         f"(state, active DTCs since: {timeline})"
     )
     assert away and all(v["ESP_State"] == DEGRADED and v["ESP_WarningLamp"] == 1 for v in away)
