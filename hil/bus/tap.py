@@ -1,14 +1,19 @@
 """Recording inside the bus server: every frame it delivers on one channel, to a python-can
 writer (``espsim bus --record FILE``). No client socket, no thread: the server's own loop
-writes each frame as it hands it to the clients, with the same timestamp. A write that fails
-(a full disk) ends the recording: :attr:`FrameTap.error` says why and ``on_failure`` is called
-(``espsim bus`` then stops with exit 1), instead of failing every round of the server."""
+writes each frame as it hands it to the clients, with the same timestamp. The file is flushed
+every :data:`FLUSH_S` of frame time, so a server killed with SIGKILL leaves a log of whole lines
+missing at most the last ``FLUSH_S``. A write that fails (a full disk) ends the recording:
+:attr:`FrameTap.error` says why and ``on_failure`` is called (``espsim bus`` then stops with
+exit 1), instead of failing every round of the server."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
 import can
+
+FLUSH_S = 0.02
+"""s of frame time between two flushes of the writer's file (a SIGKILL loses at most this)."""
 
 
 class FrameTap:
@@ -22,6 +27,8 @@ class FrameTap:
         self.frames = 0
         self.error: str | None = None
         self._on_failure = on_failure
+        self._flushed: float | None = None
+        """Frame time (s) of the last flush."""
 
     def __call__(
         self, channel: str, arbitration_id: int, extended: bool, data: bytes, stamp: float
@@ -41,6 +48,14 @@ class FrameTap:
             self._failed(exc)
             return
         self.frames += 1
+        if self._flushed is None or stamp - self._flushed >= FLUSH_S:
+            self._flushed = stamp
+            file = getattr(self.writer, "file", None)  # python-can's file writers have one
+            if file is not None:
+                try:
+                    file.flush()
+                except OSError as exc:
+                    self._failed(exc)
 
     def _failed(self, exc: OSError) -> None:
         self.error = f"cannot write the recording: {exc.strerror or exc}"
