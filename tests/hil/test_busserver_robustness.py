@@ -225,6 +225,7 @@ class _FuzzPeers:
         self.srv._command(client, [b"open", b"vcan0"], 0.0)
         if mode != "bcm":
             self.srv._command(client, [b"rawmode" if mode == "raw" else b"controlmode"], 0.0)
+        client.hold_until = 0.0  # no python-can handshake to wait for (session.RAW_SETTLE_S)
         return client
 
     def feed(self, client: Client, data: bytes, now: float) -> None:
