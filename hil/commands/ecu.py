@@ -8,8 +8,8 @@ from pathlib import Path
 from espsim.hil.commands.options import (
     DEFAULT_CALIBRATION,
     NODE_DURATION_RANGE,
-    add_bus_arguments,
     add_auth_argument,
+    add_bus_arguments,
     add_ecu_argument,
     add_no_esp_argument,
     ranged,

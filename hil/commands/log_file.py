@@ -14,6 +14,7 @@ from can.io.player import MESSAGE_READERS
 
 from espsim.dbc.errors import ParameterError
 
+
 class LogFileError(ParameterError):
     """A log file that cannot be read to its end (a :class:`~dbc.errors.ParameterError`: the
     file, and the frame where there is one)."""

@@ -14,8 +14,8 @@ if TYPE_CHECKING:
 from espsim.dbc.limits import MAX_LOCKSTEP_DURATION_S
 from espsim.hil.commands.options import (
     Range,
-    add_bus_arguments,
     add_auth_argument,
+    add_bus_arguments,
     add_ecu_argument,
     add_no_esp_argument,
     add_scenario_arguments,
