@@ -32,7 +32,7 @@ from cantools.database.errors import DecodeError
 from espsim.dbc.e2e import COUNTER_BYTE, COUNTER_MASK, P02CheckState, P02Status
 from espsim.dbc.e2e_sm import PROFILE_STATUS, ProfileStatus, SmCheckState, SmState
 from espsim.dbc.errors import UnknownMessageError
-from espsim.dbc.spec import MessageSpec, Network
+from espsim.dbc.spec import EXTENDED_FLAG, MessageSpec, Network, frame_key
 
 NO_NEW_DATA_SLACK = 1.5
 """Cycle times after the last check before the first check without new data."""
@@ -187,7 +187,7 @@ class Receiver:
                 if spec.cycle_time_s is not None:
                     state.no_new_data_after_s = NO_NEW_DATA_SLACK * spec.cycle_time_s
             self._states[spec.name] = state
-            self._by_id[spec.frame_id] = state
+            self._by_id[frame_key(spec.frame_id, spec.is_extended)] = state
         self.unknown_frames: dict[int, int] = {}
         """Frames with an identifier the network does not define (or an extended ID), by ID."""
         self.error_frames = 0
@@ -226,7 +226,10 @@ class Receiver:
         if msg.is_remote_frame:
             self.remote_frames += 1
             return None
-        state = None if msg.is_extended_id else self._by_id.get(msg.arbitration_id)
+        key = msg.arbitration_id
+        if msg.is_extended_id:
+            key |= EXTENDED_FLAG
+        state = self._by_id.get(key)
         if state is None:
             key = msg.arbitration_id
             self.unknown_frames[key] = self.unknown_frames.get(key, 0) + 1

@@ -5,17 +5,14 @@ from __future__ import annotations
 import argparse
 import decimal
 import functools
-import numbers
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import can
-import can.cli
 
-from espsim.dbc.errors import EspsimError
+from espsim.hil.commands.options import NODE_DURATION_RANGE, Range, add_bus_arguments, ranged
 
 DESCRIPTION = (
     "Print traffic candump-style, one line per frame, decoded with the DBC and "
@@ -40,13 +37,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="ID",
-        type=lambda v: int(v, 0),
-        help="only this identifier, e.g. 0x0B0",
+        **ranged(
+            Range(0, 0x1FFFFFFF, integer=True, text="0–0x1FFFFFFF"),
+            "only this identifier, e.g. 0x0B0",
+        ),
     )
-    parser.add_argument("-n", "--count", type=int, help="stop after N printed frames")
-    parser.add_argument("--duration", type=float, metavar="S", help="live: stop after S s")
+    parser.add_argument(
+        "-n",
+        "--count",
+        metavar="N",
+        **ranged(Range(1, 10**12, integer=True), "stop after N printed frames"),
+    )
+    parser.add_argument(
+        "--duration", metavar="S", **ranged(NODE_DURATION_RANGE, "live: stop after S s")
+    )
     parser.add_argument("--raw", action="store_true", help="no decoding, just candump -L")
-    can.cli.add_bus_arguments(parser)
+    add_bus_arguments(parser)
     parser.set_defaults(func=run)
 
 
@@ -59,7 +65,7 @@ def format_frame(msg: can.Message, codec: Any, rx: Any, raw: bool = False) -> st
     if raw:
         return head
     status = rx.receive(msg, msg.timestamp)
-    spec = None if msg.is_extended_id else codec.network.by_frame_id(msg.arbitration_id)
+    spec = codec.network.by_frame_id(msg.arbitration_id, msg.is_extended_id)
     if spec is None:
         return f"{head} :: unknown id"
     try:
@@ -73,54 +79,6 @@ def format_frame(msg: can.Message, codec: Any, rx: Any, raw: bool = False) -> st
         unit = f" {sig.unit}" if sig.unit else ""
         parts.append(f"{sig.name}={value}{unit}")
     return f"{head} :: {spec.name} {' '.join(parts)} [{status.value}]"
-
-
-class LogFileError(EspsimError, ValueError):
-    """A log file python-can cannot read: unknown format, truncated, garbage, or a row that
-    is not a CAN frame. The message names the file (and the frame, where there is one)."""
-
-
-MAX_FRAME_BYTES = 64
-"""A CAN FD frame's most data bytes: a logged frame with more is not a frame."""
-
-
-def read_log(path: Path) -> Iterator[can.Message]:
-    """Every frame of the log file ``path`` (any python-can format), checked to be a frame.
-
-    python-can's readers raise what their parsers meet (ValueError, UnicodeDecodeError,
-    struct and zlib errors, EOFError, sqlite3 errors...) on a truncated or garbage file, and
-    its SQLite reader returns rows of any type; all of it is :class:`LogFileError` here.
-    """
-    number = 0
-    try:
-        with can.LogReader(str(path)) as reader:
-            for msg in reader:
-                number += 1
-                problem = _not_a_frame(msg)
-                if problem:
-                    raise LogFileError(f"{path}: frame {number}: {problem}")
-                yield msg
-    except LogFileError:
-        raise
-    except Exception as exc:  # only python-can's reader runs in here
-        where = f"after frame {number}" if number else "at the start"
-        raise LogFileError(
-            f"{path}: not a readable log ({where}: {type(exc).__name__}: {exc})"[:300]
-        ) from exc
-
-
-def _not_a_frame(msg: can.Message) -> str | None:
-    # typed as python-can types them; a reader can return anything (SQLite: NULL, text)
-    ident: object = msg.arbitration_id
-    data: object = msg.data
-    stamp: object = msg.timestamp
-    if not isinstance(ident, numbers.Integral) or not 0 <= int(ident) <= 0x1FFFFFFF:
-        return f"identifier {ident!r} is not a CAN identifier"
-    if not isinstance(data, bytes | bytearray) or len(data) > MAX_FRAME_BYTES:
-        return f"data {data!r:.40} is not 0..{MAX_FRAME_BYTES} bytes"
-    if not isinstance(stamp, numbers.Real):
-        return f"timestamp {stamp!r:.40} is not a number"
-    return None
 
 
 MAX_DECIMALS = 9
@@ -166,8 +124,8 @@ def run(args: argparse.Namespace) -> int:
         return args.count is None or printed < args.count
 
     if args.file is not None:
-        if not args.file.is_file():
-            raise SystemExit(f"espsim dump: error: {args.file}: no such file")
+        from espsim.hil.commands.log_file import read_log
+
         for msg in read_log(args.file):
             if not show(msg):
                 break

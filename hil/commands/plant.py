@@ -6,9 +6,13 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-import can.cli
+import can
 
-from espsim.hil.commands.options import add_auth_argument, add_scenario_arguments
+from espsim.hil.commands.options import (
+    add_auth_argument,
+    add_bus_arguments,
+    add_scenario_arguments,
+)
 
 HOLD_LIMIT_S = 60.0
 """s: how long --hold keeps the car on the bus without being stopped."""
@@ -52,7 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(default: on; about 12%% of a core)",
     )
     add_auth_argument(parser, "the HCU and the EMS obey only verified requests")
-    can.cli.add_bus_arguments(parser)
+    add_bus_arguments(parser)
     parser.set_defaults(func=run)
 
 

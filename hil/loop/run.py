@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from espsim.dbc.errors import ParameterError
+from espsim.dbc.limits import MAX_LOCKSTEP_DURATION_S, MIN_RUN_DURATION_S
 from espsim.hil.loop.interrupt import RunInterrupted, StopSignals
 from espsim.hil.loop.rig import LockstepRig, Setup
 from espsim.hil.report.recorder import close_log, open_log
@@ -71,11 +73,20 @@ class RunResult:
 
 
 def run_lockstep(cfg: RunConfig, signals: StopSignals | None = None) -> RunResult:
-    """Plant, ECU (unless ``esp`` is off) and a recorder in one process, stepped at 1 ms.
+    """Plant, ECU (unless ``esp`` is off) and a recorder in one process, stepped at 1 ms; at
+    most :data:`~dbc.limits.MAX_LOCKSTEP_DURATION_S` of simulated time (the trace is kept in
+    memory).
 
     With ``signals`` (installed by the caller) a stop signal ends the run where it is; a log
     that cannot be written (a full disk) ends it at the next step. The result says which
     (:attr:`RunResult.interrupted`, :attr:`RunResult.error`)."""
+    if not MIN_RUN_DURATION_S <= cfg.duration <= MAX_LOCKSTEP_DURATION_S:
+        raise ParameterError(
+            "duration_s",
+            "",
+            f"{cfg.duration!r} is outside {MIN_RUN_DURATION_S:g}–{MAX_LOCKSTEP_DURATION_S:g} s "
+            "of a lockstep run",
+        )
     signals = signals or StopSignals()
     writer = open_log(cfg.log_path)
     error = None
