@@ -237,7 +237,9 @@ def _wait_until_the_car_runs(ecu: int, imu_frames: int = 100) -> None:
 
     def enough() -> bool:
         nonlocal seen
-        while (msg := bus.recv(0.01)) is not None:  # all that came: the bus does not wait
+        # all that came (the bus does not wait), but no longer than needed: a busy bus may
+        # never leave a 10 ms gap
+        while seen < imu_frames and (msg := bus.recv(0.01)) is not None:
             seen += msg.arbitration_id == imu
         return seen >= imu_frames
 
