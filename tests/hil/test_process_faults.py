@@ -142,6 +142,11 @@ def test_a_stopped_ecu_counts_the_cycles_it_missed(network: ProcessNetwork) -> N
     time.sleep(0.3)
     assert network.children["ecu"].stop() == 0
     summary = network.ecu_summary(1)
+    print(
+        f"\nECU stopped {OUTAGE_S} s: {summary['deadline_overruns']} deadline overruns, "
+        f"{summary.get('missed_cycles')} missed cycles, longest gap "
+        f"{summary.get('longest_gap_ms')} ms"
+    )
     assert summary["deadline_overruns"] >= 0.8 * OUTAGE_S / 0.010, summary["deadline_overruns"]
 
 
@@ -211,6 +216,7 @@ def test_a_killed_bus_server_ends_both_nodes_with_a_message(network: ProcessNetw
     for name in ("plant", "ecu"):
         assert network.children[name].proc.wait(10.0) == 1, name
         text = network.stderr(name)
+        print(f"\n{name}: {text.strip().splitlines()[-1] if text.strip() else ''}")
         assert "Traceback" not in text and "espsim" in text and "bus" in text, text
 
 
