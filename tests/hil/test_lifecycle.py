@@ -15,6 +15,7 @@ from typing import Any
 
 import can
 import pytest
+from process_bus import bus_of_process
 from waiting import Lines, wait_until
 
 from espsim.dbc import Codec, MessageStatus
@@ -218,15 +219,8 @@ def _ecu_child(parent: int) -> int:
 
 
 def _bus_of(pid: int) -> can.BusABC:
-    """A python-can client on the bus of process ``pid`` (its ``-c ... --bus-kwargs ...``)."""
-    argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")[:-1]
-    kwargs = dict(a.split("=", 1) for a in argv[argv.index("--bus-kwargs") + 1 :])
-    return can.Bus(
-        interface="socketcand",
-        channel=argv[argv.index("-c") + 1],
-        host=kwargs["host"],
-        port=int(kwargs["port"]),
-    )
+    """A python-can client on the bus of process ``pid``."""
+    return bus_of_process(pid)
 
 
 def _wait_until_the_car_runs(ecu: int, imu_frames: int = 100) -> None:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import can
 import pytest
+from process_bus import wait_until_the_ecu_sends
 from waiting import wait_until
 
 from espsim.dbc import Codec
@@ -300,22 +301,7 @@ def test_a_killed_bus_server_stops_espsim_run_with_a_message_and_keeps_the_log(
 
 
 def _wait_until_the_ecu_sends(ecu: int) -> None:
-    """Until the ECU process's status frames are on its bus. Its command line says where the
-    bus is (``-c CHANNEL --bus-kwargs host=... port=...``)."""
-    argv = Path(f"/proc/{ecu}/cmdline").read_bytes().decode().split("\0")[:-1]
-    kwargs = dict(a.split("=", 1) for a in argv[argv.index("--bus-kwargs") + 1 :])
-    status = CODEC.network.message("ESP_Status").frame_id
-    with can.Bus(
-        interface="socketcand",
-        channel=argv[argv.index("-c") + 1],
-        host=kwargs["host"],
-        port=int(kwargs["port"]),
-    ) as bus:
-        wait_until(
-            lambda: (msg := bus.recv(0.1)) is not None and msg.arbitration_id == status,
-            STARTUP_S,
-            "an ESP_Status frame from the ECU process",
-        )
+    wait_until_the_ecu_sends(ecu, STARTUP_S)
 
 
 def _three_started(pid: int) -> list[int] | None:

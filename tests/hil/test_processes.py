@@ -17,6 +17,7 @@ from typing import Any
 
 import can
 import pytest
+from process_bus import wait_until_the_ecu_sends
 from waiting import Lines, wait_until
 
 from espsim.dbc import DBC_PATH, Codec
@@ -42,22 +43,7 @@ def _argv(pid: int) -> list[str]:
 
 
 def _wait_until_the_ecu_sends(ecu: int) -> None:
-    """Until the ECU process's status frames are on its bus: the run is under way. Its command
-    line says where the bus is (``-c CHANNEL --bus-kwargs host=... port=...``)."""
-    argv = _argv(ecu)
-    kwargs = dict(a.split("=", 1) for a in argv[argv.index("--bus-kwargs") + 1 :])
-    status = Codec().network.message("ESP_Status").frame_id
-    with can.Bus(
-        interface="socketcand",
-        channel=argv[argv.index("-c") + 1],
-        host=kwargs["host"],
-        port=int(kwargs["port"]),
-    ) as bus:
-        wait_until(
-            lambda: (msg := bus.recv(0.1)) is not None and msg.arbitration_id == status,
-            STARTUP_S,
-            "an ESP_Status frame from the ECU process",
-        )
+    wait_until_the_ecu_sends(ecu, STARTUP_S)
 
 
 def _wait_until_gone(pids: list[int]) -> None:
