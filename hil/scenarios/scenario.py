@@ -129,11 +129,23 @@ class Scenario:
         if truth is None or esp_t.size == 0:
             return result
         _, esp_beta = trace.signal("ESP_Status", "ESP_SideSlipAngle")
+        _, esp_state = trace.signal("ESP_Status", "ESP_State")
+        estimated = esp_state != ESP_STATE_INIT  # in Init the ECU has no estimate yet
         speed = np.hypot(truth.array("vx"), truth.array("vy"))
         errors = estimation_errors(
-            truth.array("t"), speed, truth.array("beta"), esp_t - trace.start, esp_speed, esp_beta
+            truth.array("t"),
+            speed,
+            truth.array("beta"),
+            esp_t[estimated] - trace.start,
+            esp_speed[estimated],
+            esp_beta[estimated],
         )
         return {**result, **errors}
+
+
+ESP_STATE_INIT = 0
+"""``ESP_Status.ESP_State`` while the ECU starts: it sends, but has estimated nothing yet (a
+real-time ECU process starts before the plant's first frame, reporting 0 km/h)."""
 
 
 def on_road(

@@ -272,6 +272,9 @@ def test_lockstep_and_real_time_agree(tmp_path: Path, esp: str) -> None:
     assert b["yaw_rate_ratio_1s"] == pytest.approx(a["yaw_rate_ratio_1s"], abs=0.05)
     assert b["yaw_rate_ratio_1_75s"] == pytest.approx(a["yaw_rate_ratio_1_75s"], abs=0.05)
     assert b["cos_s"] - b["bos_s"] == pytest.approx(a["cos_s"] - a["bos_s"], abs=0.03)
+    if esp == "on":  # the estimates too (the ECU's status frames before the plant's first
+        # frame, in Init, are no estimate: counted, they gave 22.2 m/s, the car's speed)
+        assert b["speed_error_max_mps"] == pytest.approx(a["speed_error_max_mps"], abs=0.5)
     if esp == "off":
         assert b["lateral_displacement_m"] == pytest.approx(a["lateral_displacement_m"], abs=0.15)
 
