@@ -49,3 +49,9 @@ class ParameterError(EspsimError, ValueError):
         self.key = key
         self.problem = problem
         super().__init__(f"{file}: {key}: {problem}" if key else f"{file}: {problem}")
+
+
+class LogFileError(ParameterError):
+    """A bus log that cannot be read to its end (``espsim dump --file``): the file, and the
+    frame where reading stopped. Here, not beside the log reader, because a class of an
+    interpreted module cannot subclass this compiled one (mypyc)."""

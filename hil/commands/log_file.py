@@ -12,12 +12,9 @@ from pathlib import Path
 import can
 from can.io.player import MESSAGE_READERS
 
-from espsim.dbc.errors import ParameterError
+from espsim.dbc.errors import LogFileError
 
-
-class LogFileError(ParameterError):
-    """A log file that cannot be read to its end (a :class:`~dbc.errors.ParameterError`: the
-    file, and the frame where there is one)."""
+__all__ = ["LogFileError", "log_format", "read_log"]
 
 
 MAX_FRAME_BYTES = 64
