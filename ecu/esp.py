@@ -18,9 +18,9 @@ from mypy_extensions import mypyc_attr
 
 from espsim.ecu.abs import AntiLockBraking
 from espsim.ecu.allocation import NO_WHEEL, ZERO4, Flags, Wheels
-from espsim.ecu.arbitration import NOTHING, WheelWish, arbitrate
+from espsim.ecu.arbitration import NOTHING, Request, WheelWish, arbitrate
 from espsim.ecu.calibration import Calibration
-from espsim.ecu.diagnostics import Debounce, DtcMemory
+from espsim.ecu.diagnostics import Debounce, DtcMemory, Snapshot
 from espsim.ecu.esc import StabilityControl
 from espsim.ecu.estimates import Estimates, Speeds4, VehicleEstimators
 from espsim.ecu.model import Bicycle
@@ -29,6 +29,8 @@ from espsim.ecu.reference import Target
 from espsim.ecu.tcs import TractionControl
 
 TIME_SLACK_S = 1e-6
+STANDSTILL_MPS = 0.3
+"""m/s: below this vehicle-speed estimate the car is at standstill (UDS actuator test)."""
 
 
 class EspState(enum.IntEnum):
@@ -75,6 +77,15 @@ class EspInputs(NamedTuple):
     """The driver's master-cylinder pressure (HCU_MasterCylinderPressure), bar."""
     ems: InputHealth | None = None
     """The engine ECU's frames (EMS_EngineTorque); None where the ECU runs without one."""
+
+
+class ActuatorTest(NamedTuple):
+    """A workshop actuator test (UDS RoutineControl): ``pressure_bar`` on ``wheel`` (0..3,
+    FL FR RL RR) until ``end_s`` (the ECU's clock, s), only at standstill."""
+
+    wheel: int
+    pressure_bar: float
+    end_s: float
 
 
 class EspOutputs(NamedTuple):
@@ -129,6 +140,8 @@ class EspFunction:
         self._last_now: float | None = None
         self._delta = 0.0
         self.reference: Target | None = None
+        self.actuator_test: ActuatorTest | None = None
+        """Set by the diagnostics (UDS); the step clears it when it ends or the car moves."""
 
     @property
     def estimate(self) -> Estimates:
@@ -201,6 +214,8 @@ class EspFunction:
             esc.torque_reduction_pct,
             tcs_torque,
         )
+        if self.actuator_test is not None:
+            request = self._actuator_test(now, speed, est.vx is not None, request)
         self._controlled = request.controlled
         tcs_active = tcs_torque > 0.0 or traction.controlled != NO_WHEEL
         self._at_limit = esc.intervening or anti_lock.controlled != NO_WHEEL or tcs_active
@@ -237,6 +252,11 @@ class EspFunction:
         rad/s); True while any DTC is active."""
         d = self.cal.diagnostics
         dtcs, p = self.dtcs, self.plausibility
+        # built as the tuple it is (a NamedTuple's own __new__ is interpreted)
+        environment: Snapshot = tuple.__new__(
+            Snapshot, (speed, inp.yaw_rate_rad_s or 0.0, inp.lat_accel_mps2 or 0.0, int(self.state))
+        )
+        dtcs.environment = environment
         for key, health in (
             ("sas_lost", inp.sas),
             ("imu_lost", inp.imu),
@@ -276,6 +296,24 @@ class EspFunction:
             now,
         )
         return len(dtcs.active()) > 0
+
+    def _actuator_test(self, now: float, speed: float, known: bool, request: Request) -> Request:
+        """The actuator test's request in place of the functions' (its wheel only), while it
+        runs and the car stands (``known``: the speed estimate exists); else it ends."""
+        test = self.actuator_test
+        assert test is not None
+        if now >= test.end_s - TIME_SLACK_S or not known or abs(speed) >= STANDSTILL_MPS:
+            self.actuator_test = None
+            return request
+        controlled = [False, False, False, False]
+        targets = [0.0, 0.0, 0.0, 0.0]
+        controlled[test.wheel] = True
+        targets[test.wheel] = test.pressure_bar
+        return Request(
+            (controlled[0], controlled[1], controlled[2], controlled[3]),
+            (targets[0], targets[1], targets[2], targets[3]),
+            request.torque_reduction_pct,
+        )
 
     def _anti_lock(
         self,
