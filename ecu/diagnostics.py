@@ -90,6 +90,8 @@ class DtcRecord:
     tested_since_clear: bool = False
     tested_this_cycle: bool = False
     """Tested in this operation cycle (since the ECU started or was reset)."""
+    failing: bool = False
+    """The test's last result, also while the memory does not record (the fault reaction)."""
 
     @property
     def active(self) -> bool:
@@ -131,9 +133,10 @@ class DtcMemory:
 
     def report(self, key: str, failed: bool, now: float) -> None:
         """Result of test ``key`` at ``now``: sets/clears testFailed; confirms after confirm_s."""
+        rec = self.records[key]
+        rec.failing = failed
         if not self.recording:
             return
-        rec = self.records[key]
         before = rec.status
         if not rec.tested_this_cycle:
             rec.tested_this_cycle = rec.tested_since_clear = True
@@ -161,6 +164,13 @@ class DtcMemory:
 
     def active(self) -> list[DtcRecord]:
         return [r for r in self.records.values() if r.active]
+
+    def any_failing(self) -> bool:
+        """A DTC is active; while the memory does not record, a test failed at its last report
+        (ControlDTCSetting freezes the memory, not the ECU's reaction to a fault)."""
+        if self.recording:
+            return any(r.active for r in self.records.values())
+        return any(r.failing for r in self.records.values())
 
     def stored(self) -> list[DtcRecord]:
         """Every DTC that has failed since the last clear."""

@@ -249,7 +249,7 @@ class EspFunction:
         est: Estimates,
     ) -> bool:
         """Report every DTC condition of this cycle (``r_wheels``: the wheel-speed yaw rate,
-        rad/s); True while any DTC is active."""
+        rad/s); True while any DTC is active (not recording: while a test fails)."""
         d = self.cal.diagnostics
         dtcs, p = self.dtcs, self.plausibility
         # built as the tuple it is (a NamedTuple's own __new__ is interpreted)
@@ -295,7 +295,7 @@ class EspFunction:
             ),
             now,
         )
-        return len(dtcs.active()) > 0
+        return dtcs.any_failing()
 
     def _actuator_test(self, now: float, speed: float, known: bool, request: Request) -> Request:
         """The actuator test's request in place of the functions' (its wheel only), while it

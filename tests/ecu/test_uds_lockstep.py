@@ -141,3 +141,23 @@ def test_hard_reset_restarts_the_esp_function_and_keeps_the_dtcs(sil: Sil, fault
     assert sil.ecu.last_output.state in (EspState.READY, EspState.INTERVENING, EspState.DEGRADED)
     assert not memory.records["sas_lost"].uds_status & 0x40  # tested again
     assert math.isfinite(sil.ecu.last_output.speed_mps) and sil.ecu.last_output.speed_mps > 10
+
+
+@pytest.mark.sil(scenario="step-steer", vehicle="sedan")
+def test_dtc_setting_off_stores_nothing_but_the_esp_still_degrades(
+    sil: Sil, faults: Faults
+) -> None:
+    srv = _server(sil)
+    _run(sil, srv, 0.5)
+    assert srv.handle(b"\x10\x03", sil.now) is not None
+    assert srv.handle(b"\x85\x02", sil.now) == b"\xc5\x02"
+    faults.drop("SAS_SteeringAngle", start=1.0)
+    for _ in range(10):  # TesterPresent keeps the extended session (S3 = 5 s)
+        _run(sil, srv, 0.1)
+        assert srv.handle(b"\x3e\x80", sil.now) is None
+    assert sil.ecu.last_output.state is EspState.DEGRADED  # the fault reaction goes on
+    assert sil.ecu.esp.dtcs.stored() == []
+    assert srv.handle(b"\x19\x02\x29", sil.now) == b"\x59\x02\xff"
+    assert srv.handle(b"\x85\x01", sil.now) == b"\xc5\x01"
+    _run(sil, srv, 0.05)
+    assert [r.definition.code for r in sil.ecu.esp.dtcs.active()] == ["U0126"]
