@@ -12,7 +12,11 @@ pressures in bar; a value is None while its message is not usable), and turns th
 ``--no-esp`` switch (the algorithm should report ``EspState.OFF`` and request nothing).
 
 Optional: a ``dtcs`` attribute (:class:`~espsim.ecu.diagnostics.DtcMemory`) makes the run's
-report and ``Sil.expect_dtc`` show its trouble codes.
+report and ``Sil.expect_dtc`` show its trouble codes (and UDS read and clear them); an
+``actuator_test`` attribute (:class:`~espsim.ecu.esp.ActuatorTest` or None, as
+:class:`~espsim.ecu.esp.EspFunction` has) lets the UDS actuator test
+(:mod:`espsim.ecu.uds.routines`) request its pressure. UDS ECUReset makes a new algorithm as
+``type(algorithm)(algorithm.cal, enabled=algorithm.enabled)`` where it has those attributes.
 
 If ``step`` raises, or returns something that is not an ``EspOutputs``, the node logs the
 traceback and enters ``Fault`` for the rest of the run: zero requests, warning lamp on.
