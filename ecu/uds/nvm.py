@@ -52,10 +52,10 @@ class DtcStore:
     def __init__(self, path: Path | str) -> None:
         self.path = Path(path)
 
-    def save(self, memory: DtcMemory, vin: str | None = None) -> None:
-        """Write ``memory`` (and ``vin``) atomically."""
+    def save(self, memory: DtcMemory | None, vin: str | None = None) -> None:
+        """Write ``memory`` (None: an ECU without one) and ``vin`` atomically."""
         records = {}
-        for key, rec in memory.records.items():
+        for key, rec in ({} if memory is None else memory.records).items():
             records[key] = {
                 "code": rec.definition.code,
                 "status": rec.status,

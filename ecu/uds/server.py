@@ -159,6 +159,10 @@ class UdsServer:
             log.exception("UDS poll at t=%.3f s failed", now)
         return out
 
+    def flush(self, now: float) -> None:
+        """Save DTC-memory changes not yet in the file (call when the ECU stops)."""
+        self._save(now, force=True)
+
     # -- dispatch --------------------------------------------------------------------------
     def _respond(self, request: bytes, now: float) -> bytes | None:
         if not request:
@@ -317,7 +321,7 @@ class UdsServer:
         if not valid_vin(data):
             raise NrcError(REQUEST_OUT_OF_RANGE)
         self.identification.vin = data.decode("ascii")
-        if self.store is not None and self.ecu.dtcs is not None:
+        if self.store is not None:
             self.store.save(self.ecu.dtcs, self.identification.vin)
         return positive(WRITE_DATA_BY_IDENTIFIER, req[1:3])
 

@@ -169,6 +169,21 @@ def test_the_memory_survives_a_restart_through_its_file(tmp_path: Path) -> None:
     assert not list(tmp_path.glob("nvm/.dtcs.json.*"))  # no temporary files left
 
 
+def test_flush_saves_what_the_interval_held_back(tmp_path: Path) -> None:
+    path = tmp_path / "dtcs.json"
+    srv, ecu = server(dtc_file=path)
+    memory = _failed_memory(ecu)
+    srv.poll(0.0)  # the first change: saved at once
+    memory.report("sas_lost", False, 2.0)
+    memory.report("sas_lost", True, 2.1)  # a second occurrence
+    srv.poll(0.5)  # within a second of the last save: not yet
+    _, before = server(dtc_file=path)
+    assert before.dtcs is not None and before.dtcs.records["sas_lost"].occurrences == 1
+    srv.flush(0.6)
+    _, after = server(dtc_file=path)
+    assert after.dtcs is not None and after.dtcs.records["sas_lost"].occurrences == 2
+
+
 def test_without_a_file_the_memory_starts_empty(tmp_path: Path) -> None:
     srv, ecu = server()
     assert srv.store is None
