@@ -270,6 +270,8 @@ def test_state_machine_configuration_ranges() -> None:
 # -- configuration from the DBC -------------------------------------------------------------
 def test_the_packaged_dbc_declares_the_documented_defaults(codec: Codec) -> None:
     for spec in codec.network.messages:
+        if spec.name.startswith("DIAG_"):  # ISO-TP frames: no E2E (tests/dbc/test_network.py)
+            continue
         assert spec.e2e is not None and spec.e2e_sm == SmConfig()
         assert spec.e2e.max_delta_counter_init == 2
         assert spec.e2e.max_no_new_or_repeated_data == 2
@@ -408,7 +410,7 @@ def test_two_crc_errors_in_the_window_make_the_message_invalid(codec: Codec) -> 
     assert rx[SAS].status is MessageStatus.LOST_FRAMES and not rx[SAS].usable
 
 
-@pytest.mark.parametrize("name", [spec.name for spec in Codec().network.messages])
+@pytest.mark.parametrize("name", [spec.name for spec in Codec().network.messages if spec.e2e is not None])
 def test_every_single_bit_flip_at_every_counter_value_is_detected(codec: Codec, name: str) -> None:
     """The data IDs of a message must not let a flipped counter bit keep the CRC (a linear
     CRC: whether a flip is caught depends on the counter, not on the payload)."""

@@ -11,6 +11,7 @@ import pytest
 
 from espsim import dbc
 from espsim.dbc import DBC_PATH, Codec, NetworkDefinitionError
+from espsim.dbc.receive import MessageStatus
 from espsim.dbc.spec import MessageSpec
 
 NODES = {"ESP", "SAS", "IMU", "WSS", "HCU", "EMS", "DIAG"}
@@ -101,8 +102,29 @@ def test_message_contract(
     assert spec.length == SHORT.get(name, 8)
 
 
+DIAG = {"DIAG_Request": 0x713, "DIAG_Response": 0x77D, "DIAG_Functional": 0x7DF}
+"""The diagnostic messages (ISO-TP frames of UDS): event-driven, no E2E."""
+
+
+def test_the_diagnostic_messages_are_event_driven_iso_tp_frames_without_e2e(codec: Codec) -> None:
+    without_e2e = {s.name for s in codec.network.messages if s.e2e is None}
+    assert without_e2e == set(DIAG)
+    for name, frame_id in DIAG.items():
+        spec = codec.network.message(name)
+        assert (spec.frame_id, spec.length, spec.cycle_time_s) == (frame_id, 8, None)
+        assert spec.counter_signal is None and spec.crc_signal is None
+        assert spec.cantools_message.dbc.attributes["DiagPadding"].value == 0xCC
+        tx, rx = codec.transmitter(), codec.receiver()
+        values = {f"{sig.name}": float(i) for i, sig in enumerate(spec.signals)}
+        msg = tx.encode(name, values)
+        assert rx.receive(msg, 0.0) is MessageStatus.OK
+        assert rx[name].values == values  # decoded as they were sent, nothing checked away
+
+
 def test_every_message_has_cycle_time_sender_comment_counter_and_crc(codec: Codec) -> None:
     for spec in codec.network.messages:
+        if spec.name in DIAG:
+            continue
         msg = spec.cantools_message
         assert spec.cycle_time_s and spec.cycle_time_s > 0, spec.name
         assert len(spec.senders) == 1 and set(spec.senders) <= NODES, spec.name
@@ -119,7 +141,8 @@ def test_every_message_has_cycle_time_sender_comment_counter_and_crc(codec: Code
 def test_data_id_lists_do_not_overlap_between_messages(codec: Codec) -> None:
     seen: dict[int, str] = {}
     for spec in codec.network.messages:
-        assert spec.e2e is not None
+        if spec.e2e is None:
+            continue
         for data_id in spec.e2e.data_ids:
             assert data_id not in seen, f"{spec.name} and {seen.get(data_id)} share {data_id}"
             seen[data_id] = spec.name
@@ -132,6 +155,8 @@ def test_every_signal_has_comment_range_unit_and_value_table(codec: Codec) -> No
             assert sig.comment, where
             assert sig.minimum is not None and sig.maximum is not None, where
             is_e2e = sig.name in (spec.crc_signal, spec.counter_signal)
+            if spec.name in DIAG:  # raw ISO-TP bytes: no unit
+                continue
             is_enum = sig.length <= 3 and not is_e2e and sig.name not in COUNTS
             if is_enum:
                 assert sig.choices, f"{where}: enumeration without value table"

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from espsim.dbc import Codec, MessageStatus, Transmitter
 from espsim.dbc.raw import frame, with_bit_flipped, with_crc_corrupted, with_dlc
 
-MESSAGE_NAMES = [spec.name for spec in Codec().network.messages]
+MESSAGE_NAMES = [spec.name for spec in Codec().network.messages if spec.e2e is not None]
+"""The E2E-protected messages (the diagnostic DIAG_* frames carry ISO-TP, no E2E)."""
 SAS = "SAS_SteeringAngle"
 
 
@@ -40,6 +41,8 @@ def test_every_single_bit_corruption_is_detected(
 
 def test_all_single_bit_flips_exhaustively(codec: Codec) -> None:
     for spec in codec.network.messages:
+        if spec.e2e is None:  # the diagnostic frames: ISO-TP, no CRC to detect a flip
+            continue
         tx = codec.transmitter()
         good = tx.encode(spec.name, corner_values(spec, "alternate"))
         for bit in range(8 * spec.length):
@@ -204,8 +207,10 @@ def test_garbage_never_raises(codec: Codec, arbitration_id: int, data: bytes, kn
     assert verdict is None or isinstance(verdict, MessageStatus)
     spec = codec.network.by_frame_id(arbitration_id)
     if known and spec is not None and len(data) == spec.length and verdict is MessageStatus.OK:
-        assert spec.e2e is not None
-        assert spec.e2e.crc(data) == data[0]
+        if spec.e2e is None:  # a diagnostic frame: any 8 bytes are an ISO-TP frame
+            assert spec.name.startswith("DIAG_")
+        else:
+            assert spec.e2e.crc(data) == data[0]
 
 
 def test_summary_counts_every_verdict(codec: Codec) -> None:

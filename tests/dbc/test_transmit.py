@@ -20,7 +20,8 @@ from espsim.dbc import (
 )
 from espsim.dbc.spec import MessageSpec
 
-MESSAGE_NAMES = [spec.name for spec in Codec().network.messages]
+MESSAGE_NAMES = [spec.name for spec in Codec().network.messages if spec.e2e is not None]
+"""The E2E-protected messages (the diagnostic DIAG_* frames carry ISO-TP, no E2E)."""
 
 
 def _close(spec: MessageSpec, sent: dict[str, float], got: dict[str, float]) -> None:

@@ -21,6 +21,9 @@ def test_table_lists_every_message(codec: Codec, capsys: pytest.CaptureFixture[s
     assert header.split() == ["ID", "Name", "Sender", "Receivers", "DLC", "Cycle", "ms", "E2E"]
     for spec in codec.network.messages:
         row = next(line for line in out.splitlines() if f" {spec.name} " in line)
+        if spec.name.startswith("DIAG_"):  # event-driven ISO-TP frames
+            assert row.split()[4:] == ["8", "-", "no"], row
+            continue
         cells = row.split()
         assert cells[0] == f"0x{spec.frame_id:03X}"
         assert cells[2] == spec.senders[0]
