@@ -410,7 +410,9 @@ def test_two_crc_errors_in_the_window_make_the_message_invalid(codec: Codec) -> 
     assert rx[SAS].status is MessageStatus.LOST_FRAMES and not rx[SAS].usable
 
 
-@pytest.mark.parametrize("name", [spec.name for spec in Codec().network.messages if spec.e2e is not None])
+@pytest.mark.parametrize(
+    "name", [spec.name for spec in Codec().network.messages if spec.e2e is not None]
+)
 def test_every_single_bit_flip_at_every_counter_value_is_detected(codec: Codec, name: str) -> None:
     """The data IDs of a message must not let a flipped counter bit keep the CRC (a linear
     CRC: whether a flip is caught depends on the counter, not on the payload)."""
