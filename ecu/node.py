@@ -24,6 +24,10 @@ from espsim.ecu.diagnostics import DtcMemory
 from espsim.ecu.esp import EspFunction, EspInputs, EspOutputs, EspState, InputHealth
 from espsim.ecu.interface import EcuAlgorithm, EcuFactory
 from espsim.ecu.task import PERIOD_S, PeriodicTask
+from espsim.ecu.uds.adapter import ecu_diagnostics
+from espsim.ecu.uds.config import UdsConfig
+from espsim.ecu.uds.link import UdsLink
+from espsim.ecu.uds.server import UdsServer
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +51,7 @@ class EcuNode(PeriodicTask):
         period_s: float = PERIOD_S,
         sync_on: str | None = None,
         algorithm: EcuFactory | None = None,
+        uds: UdsConfig | None = None,
     ) -> None:
         super().__init__(bus, codec, period_s, sync_on, "ESP")
         make: EcuFactory = EspFunction if algorithm is None else algorithm
@@ -64,6 +69,20 @@ class EcuNode(PeriodicTask):
         self._invalid_wheel = [
             net.message("WSS_WheelSpeeds").signal(f"WSS_Speed{w}").to_physical(8191) for w in WHEELS
         ]
+        self.uds = UdsLink(UdsServer(ecu_diagnostics(self), uds), net, bus.send)
+        """UDS over ISO-TP (:mod:`espsim.ecu.uds.link`): diagnostic frames go to it, it runs
+        after the task in every poll."""
+        self._diag_ids = self.uds.ids
+
+    def poll(self, now: float) -> None:
+        super().poll(now)
+        self.uds.poll(now)
+
+    def on_frame(self, msg: can.Message, now: float) -> None:
+        if msg.arbitration_id in self._diag_ids:
+            self.uds.on_frame(msg)
+            return
+        super().on_frame(msg, now)
 
     def run_cycle(self, now: float) -> None:
         start = time.perf_counter()
