@@ -52,6 +52,7 @@ COMMANDS: tuple[Command, ...] = (
     Command("ecu", "ecu", "run the ESP ECU on a CAN bus in real time"),
     Command("export-fmu", "export_fmu", "export the plant as an FMI 2.0 co-simulation FMU"),
     Command("dump", "dump", "print live or logged CAN traffic, one decoded line per frame"),
+    Command("diag", "diag", "UDS tester: DTCs, DIDs, sessions, the actuator test (ISO-TP)"),
     Command("scenarios", "scenarios", "list the scenarios"),
     Command("ecus", "ecus", "list the ECU algorithms and components --ecu and calibrations name"),
     Command("series", "series", "the FMVSS 126 sine-with-dwell amplitude series, ESP off and on"),

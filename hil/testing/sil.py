@@ -22,7 +22,7 @@ from espsim.dbc import Codec
 from espsim.dbc.errors import ParameterError
 from espsim.dbc.limits import MAX_REALTIME_DURATION_S
 from espsim.ecu.calibration import Calibration
-from espsim.ecu.diagnostics import DtcMemory
+from espsim.ecu.diagnostics import DTCS, TEST_FAILED, TEST_FAILED_SINCE_CLEAR, DtcMemory
 from espsim.ecu.esp import EspState
 from espsim.hil.bus.gateway import Gateway
 from espsim.hil.report.trace import Trace
@@ -32,6 +32,8 @@ from espsim.plant.vehicle import Vehicle
 
 STATES = {s.name.capitalize(): s for s in EspState}
 _STATE_NAMES = {int(s): n for n, s in STATES.items()}
+DTC_POLL_S = 0.02
+"""Process mode: expect_dtc asks the ECU over UDS this often, s."""
 
 
 class ExpectationError(AssertionError):
@@ -91,6 +93,10 @@ class SilRig(Protocol):
 
     def dtc_memory(self) -> DtcMemory | None:
         """The ECU's DTC memory where this process can read it, else None."""
+
+    def read_dtcs(self) -> list[tuple[str, int]] | None:
+        """The ECU's DTCs over UDS (0x19 0x02, mask 0xFF) as (J2012 code, status byte), None
+        where this rig has no tester (lockstep reads :meth:`dtc_memory`)."""
 
     def leftovers(self) -> list[str]:
         """What is still running after :meth:`stop` (for the fixture's leak check)."""
@@ -301,22 +307,39 @@ class Sil:
         __tracebackhide__ = True
         self.start()
         memory = self.rig.dtc_memory()
-        if memory is None:
-            raise NotImplementedError(
-                "expect_dtc reads the ECU's DTC memory, which a separate ECU process does not "
-                "share and an ECU plug-in without a `dtcs` memory does not have: use lockstep "
-                "mode with such an ECU (UDS diagnostics will make it possible over CAN)"
-            )
         start = self.now
-        if self.run_until(lambda: any(r.definition.code == code for r in memory.active()), within):
-            return
-        active = [f"{r.definition.code} ({r.definition.text})" for r in memory.active()]
-        stored = [r.definition.code for r in memory.stored()]
+        if memory is not None:  # lockstep: the memory itself, every step
+            if self.run_until(
+                lambda: any(r.definition.code == code for r in memory.active()), within
+            ):
+                return
+            found = [(r.definition.code, r.uds_status) for r in memory.records.values()]
+        else:  # processes: over UDS, every DTC_POLL_S
+            found = self._uds_dtcs()
+            while not any(c == code and s & TEST_FAILED for c, s in found):
+                if self.now >= start + within - 1e-9:
+                    break
+                self.run(DTC_POLL_S)
+                found = self._uds_dtcs()
+            else:
+                return
+        text = {d.code: d.text for d in DTCS.values()}
+        active = [f"{c} ({text.get(c, '?')})" for c, s in found if s & TEST_FAILED]
+        stored = [c for c, s in found if s & TEST_FAILED_SINCE_CLEAR]
         raise ExpectationError(
             f"DTC {code}: expected active within {within:g} s (t={start:.3f} to "
             f"{start + within:.3f} s); active: {', '.join(active) or 'none'}; "
             f"stored since clear: {', '.join(stored) or 'none'}"
         )
+
+    def _uds_dtcs(self) -> list[tuple[str, int]]:
+        found = self.rig.read_dtcs()
+        if found is None:
+            raise NotImplementedError(
+                "expect_dtc reads the ECU's DTC memory (lockstep) or asks the ECU over UDS "
+                "(processes); an ECU plug-in without a `dtcs` memory has none"
+            )
+        return found
 
     def _explain(
         self,

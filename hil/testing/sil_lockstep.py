@@ -112,3 +112,6 @@ class LockstepSilRig(RigParts):
         assert self.ecu is not None
         dtcs = getattr(self.ecu.esp, "dtcs", None)
         return dtcs if isinstance(dtcs, DtcMemory) else None
+
+    def read_dtcs(self) -> list[tuple[str, int]] | None:
+        return None  # the memory is in this process: dtc_memory

@@ -55,6 +55,8 @@ class ProcessSilRig(RigParts):
         self._ecu_bus: dict[str, Any] = {}
         """The ECU side's python-can settings (for ``ecu_command``)."""
         self._work = tempfile.TemporaryDirectory(prefix="espsim-sil-")
+        self._tester: Any = None
+        """udsoncan's client for read_dtcs, opened on first use."""
 
     # -- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:
@@ -168,6 +170,9 @@ class ProcessSilRig(RigParts):
             self._threads.append(thread)
 
     def stop(self) -> None:
+        if self._tester is not None:
+            self._tester.close()
+            self._tester = None
         self._stop.set()
         for thread in self._threads:
             thread.join(timeout=2.0)
@@ -243,7 +248,28 @@ class ProcessSilRig(RigParts):
         return restarts
 
     def dtc_memory(self) -> DtcMemory | None:
-        return None  # in the ECU process
+        return None  # in the ECU process: read_dtcs asks it over UDS
+
+    def read_dtcs(self) -> list[tuple[str, int]] | None:
+        """The ECU's DTCs over UDS (udsoncan's client on a bus of the ECU's side); None when
+        the ECU does not answer (a user's ECU program without UDS)."""
+        from udsoncan.exceptions import TimeoutException
+
+        from espsim.hil.testing.uds_client import dtc_code, sleeping_step, stepped_client
+
+        self.start()
+        if self._tester is None:
+            bus = can.Bus(**self._ecu_bus)
+            self._buses.append(bus)
+            self._tester = stepped_client(
+                bus, self.codec.network, sleeping_step(), time.monotonic, p2_s=1.0
+            )
+            self._tester.open()
+        try:
+            dtcs = self._tester.get_dtc_by_status_mask(0xFF).service_data.dtcs
+        except TimeoutException:
+            return None
+        return [(dtc_code(d.id), d.status.get_byte_as_int()) for d in dtcs]
 
     def leftovers(self) -> list[str]:
         return ["the bus server (still running)"] if self._server is not None else []

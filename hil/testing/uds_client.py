@@ -76,10 +76,25 @@ class EspDidCodec(udsoncan.DidCodec):
         return dids.DID_LENGTHS[self.did]
 
 
+class RawDidCodec(udsoncan.DidCodec):
+    """A DID this tool does not know: its data as hex (reads the rest of the response)."""
+
+    def encode(self, *args: Any, **kwargs: Any) -> bytes:
+        return bytes.fromhex(str(args[0]))
+
+    def decode(self, payload: bytes) -> Any:
+        return payload.hex()
+
+    def __len__(self) -> int:
+        raise udsoncan.DidCodec.ReadAllRemainingData
+
+
 def client_config(p2_s: float = 1.0) -> dict[str, Any]:
     """udsoncan's client configuration for espsim's ECU (P2 client timeout ``p2_s``)."""
     config = dict(udsoncan.configs.default_client_config)
-    config["data_identifiers"] = {did: EspDidCodec(did) for did in dids.DID_LENGTHS}
+    codecs: dict[int | str, udsoncan.DidCodec] = {did: EspDidCodec(did) for did in dids.DID_LENGTHS}
+    codecs["default"] = RawDidCodec()
+    config["data_identifiers"] = codecs
     config["p2_timeout"] = p2_s
     config["request_timeout"] = None  # udsoncan's overall timeout is wall time: P2/P2* only
     config["exception_on_negative_response"] = True
@@ -169,7 +184,7 @@ class SteppedConnection(BaseConnection):
                 data = self.stack.recv()
                 return None if data is None else bytes(data)
             if self._clock() >= deadline:
-                raise TimeoutException(f"no response within {timeout} s (simulated)")
+                raise TimeoutException(f"no response within {timeout} s")  # type: ignore[no-untyped-call]
             self._step()
 
     def empty_rxqueue(self) -> None:
@@ -185,7 +200,8 @@ def stepped_client(
     p2_s: float = 1.0,
 ) -> Client:
     """udsoncan's client over a :class:`SteppedConnection` (open it with ``with``)."""
-    return Client(SteppedConnection(bus, network, step, clock), config=client_config(p2_s))
+    config: Any = client_config(p2_s)  # udsoncan's ClientConfig is a TypedDict of its own
+    return Client(SteppedConnection(bus, network, step, clock), config=config)
 
 
 def sleeping_step(seconds: float = 0.0005) -> Callable[[], None]:

@@ -295,5 +295,6 @@ def test_process_mode_kill_and_restart(sil: Sil, faults: Faults) -> None:
     last = sil.last("ESP_Status", "ESP_State")
     assert last is not None and last[0] > sil.now - 0.25  # the new ECU keeps sending
     assert sil.children["ecu"].proc.poll() is None  # type: ignore[attr-defined]
-    with pytest.raises(NotImplementedError, match="lockstep"):
-        sil.expect_dtc("U0126")
+    # over UDS (the ECU is a process), with the lockstep message
+    with pytest.raises(ExpectationError, match=r"DTC U0126: expected active within 0\.2 s"):
+        sil.expect_dtc("U0126", within=0.2)
