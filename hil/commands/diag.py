@@ -43,47 +43,59 @@ class DiagError(EspsimError):
     """No answer, a negative response or a malformed response, in one line."""
 
 
-def _did(text: str) -> int:
-    try:
-        value = int(text, 16)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a hex DID (e.g. F190)") from None
-    if not 0 <= value <= 0xFFFF:
-        raise argparse.ArgumentTypeError(f"{text} is outside 0–FFFF")
-    return value
+class HexRange(Range):
+    """A :class:`Range` of integers written in hex without ``0x`` (DIDs: F190)."""
+
+    def __call__(self, text: str) -> float:
+        try:
+            value = int(text, 16)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a hex DID (e.g. F190)") from None
+        if not self.contains(value):
+            raise argparse.ArgumentTypeError(f"{text} is outside {self}")
+        return value
+
+
+DID_RANGE = HexRange(0, 0xFFFF, integer=True, text="hex 0000–FFFF")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``espsim diag``."""
-    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
-    parser.add_argument(
+    """The operations of ``espsim diag``, each with the common options (--json, --p2, the
+    bus) after it: ``espsim diag read F190 -i socketcand -c vcan0 ...``."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--json", action="store_true", help="print JSON instead of text")
+    common.add_argument(
         "--p2", metavar="S", default=1.0, **ranged(P2_RANGE, "client P2 timeout (default 1 s)")
     )
+    add_bus_arguments(common)
     sub = parser.add_subparsers(dest="operation", required=True, metavar="OPERATION")
-    p = sub.add_parser("read-dtc", help="read the DTCs (0x19 0x02, every status bit)")
+
+    def op(name: str, help: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help, description=help, parents=[common])
+
+    p = op("read-dtc", "read the DTCs (0x19 0x02)")
     p.add_argument("--snapshot", action="store_true", help="with each DTC's snapshot records")
     p.add_argument(
         "--mask", default=FAILED_MASK, **ranged(MASK_RANGE, "status mask (default 0x2F)")
     )
-    sub.add_parser("clear-dtc", help="clear the DTC memory (0x14 FFFFFF)")
-    p = sub.add_parser("read", help="read DIDs (0x22), hex: F190 0100 0105")
-    p.add_argument("dids", nargs="+", type=_did, metavar="DID")
-    p = sub.add_parser("write", help="write a DID (0x2E) in the extended session: F190 VIN")
-    p.add_argument("did", type=_did, metavar="DID")
+    op("clear-dtc", "clear the DTC memory (0x14 FFFFFF)")
+    p = op("read", "read DIDs (0x22), hex: F190 0100 0105")
+    p.add_argument("dids", nargs="+", metavar="DID", **ranged(DID_RANGE, "data identifier"))
+    p = op("write", "write a DID (0x2E) in the extended session: F190 VIN")
+    p.add_argument("did", metavar="DID", **ranged(DID_RANGE, "data identifier"))
     p.add_argument("value", metavar="VALUE")
-    p = sub.add_parser("session", help="change the session (0x10)")
+    p = op("session", "change the session (0x10)")
     p.add_argument("session", choices=("default", "extended"))
-    p = sub.add_parser(
+    p = op(
         "actuator-test",
-        help="build BAR on WHEEL for SECONDS (extended session, security access, 0x31 0x0200)",
+        "build BAR on WHEEL for SECONDS (extended session, security access, 0x31 0x0200)",
     )
     p.add_argument("wheel", choices=WHEELS)
     p.add_argument("bar", **ranged(BAR_RANGE, "pressure"))
     p.add_argument("seconds", **ranged(SECONDS_RANGE, "duration"))
-    p = sub.add_parser("tester-present", help="send TesterPresent (0x3E) periodically")
+    p = op("tester-present", "send TesterPresent (0x3E) periodically")
     p.add_argument("--every", metavar="S", default=2.0, **ranged(EVERY_RANGE, "period"))
     p.add_argument("--count", metavar="N", **ranged(COUNT_RANGE, "stop after N (default: never)"))
-    add_bus_arguments(parser)
     parser.set_defaults(func=run)
 
 

@@ -26,10 +26,20 @@ def numeric_options() -> list[tuple[str, argparse.Action]]:
     for command in COMMANDS:
         parser = build_parser(only=command.name)
         sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-        for action in sub.choices[command.name]._actions:
-            kind = action.type
-            if kind in NUMBER_TYPES or isinstance(kind, Range) or callable_number(kind):
-                found.append((command.name, action))
+        found += _numeric(command.name, sub.choices[command.name])
+    return found
+
+
+def _numeric(name: str, parser: argparse.ArgumentParser) -> list[tuple[str, argparse.Action]]:
+    """The numeric options of ``parser`` and of its own subcommands (espsim diag read ...)."""
+    found = []
+    for action in parser._actions:
+        kind = action.type
+        if isinstance(action, argparse._SubParsersAction):
+            for op, sub in action.choices.items():
+                found += _numeric(f"{name} {op}", sub)
+        elif kind in NUMBER_TYPES or isinstance(kind, Range) or callable_number(kind):
+            found.append((name, action))
     return found
 
 
