@@ -79,7 +79,7 @@ class EcuNode(PeriodicTask):
         self.uds.poll(now)
 
     def on_frame(self, msg: can.Message, now: float) -> None:
-        if msg.arbitration_id in self._diag_ids:
+        if msg.arbitration_id in self._diag_ids and not msg.is_extended_id:
             self.uds.on_frame(msg)
             return
         super().on_frame(msg, now)

@@ -165,6 +165,8 @@ class UdsLink:
         self._now = 0.0
         self._rx: deque[isotp.CanMessage] = deque()
         self._functional: deque[bytes] = deque()
+        self._busy = False
+        """can-isotp is receiving or sending (or has something queued): process it."""
         address = isotp.Address(
             isotp.AddressingMode.Normal_11bits, txid=self.response_id, rxid=self.request_id
         )
@@ -208,19 +210,22 @@ class UdsLink:
         while self._functional:
             self._respond(server.handle(self._functional.popleft(), now, functional=True))
         stack = self.stack
-        if self._rx or not stack.idle:
+        if self._rx or self._busy:  # idle polls skip can-isotp (1 µs a poll): ~0.6 µs here
             stack.process()
             while stack.available():
                 request = stack.recv()
                 if request is not None:
                     self.requests += 1
                     self._respond(server.handle(bytes(request), now))
+            self._busy = not stack.idle
         for response in server.poll(now):
             self._respond(response)
-        if not stack.idle:
+        if self._busy:
             stack.process()  # the first frame of a response goes out in this poll
+            self._busy = not stack.idle
 
     def _respond(self, response: bytes | None) -> None:
         if response:
             self.responses += 1
             self.stack.send(response)
+            self._busy = True

@@ -260,11 +260,23 @@ def show(result: object, as_json: bool) -> None:
                 print(f"    snapshot {s['record']:02X} DID {s['did']}: {s['value']}")
     elif isinstance(result, dict):
         for key, value in result.items():
-            print(f"{key}: {value}")
+            if isinstance(value, dict) and "name" in value:  # a DID
+                shown = value["value"]
+                if isinstance(shown, list):
+                    shown = " ".join("-" if v is None else f"{v:g}" for v in shown)
+                print(f"{key} {value['name']}: {'-' if shown is None else shown}")
+            else:
+                print(f"{key}: {value}")
 
 
 def run(args: argparse.Namespace) -> int:
+    import logging
+
     from espsim.dbc import Codec
+
+    if getattr(args, "verbose", 0) < 1:  # udsoncan logs each NRC and timeout itself
+        for name in ("UdsClient", "Connection", "isotp"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
 
     request_id = Codec().network.message("DIAG_Request").frame_id
     try:

@@ -6,7 +6,8 @@ to the IMU frame. Properties: nothing raises and the ESP never falls into Fault;
 request it sends is in the DBC range (0..250 bar), at most the calibration's maximum pressure
 or the driver's master-cylinder pressure (which passes through), and ≥ 0; the state
 is one of ``ESP_State``'s values and moves only as the state machine allows; the receiver
-accounts for every frame offered.
+accounts for every frame offered but the diagnostic requests (0x713, 0x7DF), which go to the
+UDS link: random ISO-TP frames never break the ECU either.
 """
 
 from __future__ import annotations
@@ -89,7 +90,9 @@ def _one_batch(seed: int, weights: list[int], tally: Tally) -> None:
                 verdict = heard.receive(sent, now)
                 assert verdict not in REJECTS, verdict
         summary = ecu.rx.summary()
-        assert offered(summary) == len(frames)
+        # every frame but the diagnostic requests, which the UDS link takes (fuzzed with them)
+        diag = [f for f in frames if f.arbitration_id in ecu.uds.ids and not f.is_extended_id]
+        assert offered(summary) == len(frames) - len(diag)
         for counts in summary["messages"].values():  # type: ignore[attr-defined]
             for verdict, n in counts.items():
                 if type(n) is int and verdict != "lost_frames":

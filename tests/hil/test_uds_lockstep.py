@@ -160,3 +160,15 @@ def test_a_request_flood_does_not_make_the_ecu_miss_its_deadline(sil: Sil, clien
     assert requests > 1000  # about one request per 2 ms step pair
     assert cycles >= 450
     assert ecu.overruns - before[0] <= cycles // 100  # within 1 %
+
+
+def test_espsim_dump_decodes_diagnostic_frames_without_e2e(sil: Sil) -> None:
+    from espsim.hil.commands.dump import format_frame
+
+    codec = sil.codec
+    frame = can.Message(
+        arbitration_id=0x713, data=b"\x03\x22\xf1\x90" + b"\xcc" * 4, is_extended_id=False
+    )
+    line = format_frame(frame, codec, codec.receiver())
+    assert " DIAG_Request DiagReq_Byte0=3 DiagReq_Byte1=34 " in line
+    assert line.endswith("[ok]")  # no E2E to check: taken as it is
