@@ -78,6 +78,9 @@ class EcuNode(PeriodicTask):
         super().poll(now)
         self.uds.poll(now)
 
+    def close(self) -> None:
+        self.uds.close()
+
     def on_frame(self, msg: can.Message, now: float) -> None:
         if msg.arbitration_id in self._diag_ids and not msg.is_extended_id:
             self.uds.on_frame(msg)

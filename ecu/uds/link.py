@@ -144,6 +144,9 @@ class Server(Protocol):
     def poll(self, now: float) -> list[bytes]:
         """Responses due at ``now`` without a request."""
 
+    def flush(self, now: float) -> None:
+        """Save what the non-volatile memory has not saved yet."""
+
 
 class UdsLink:
     """The ECU's ISO-TP end for ``server``; frames out through ``send`` (the node's bus)."""
@@ -223,6 +226,10 @@ class UdsLink:
         if self._busy:
             stack.process()  # the first frame of a response goes out in this poll
             self._busy = not stack.idle
+
+    def close(self) -> None:
+        """The ECU stops: the server saves its DTC memory (with a file)."""
+        self.server.flush(self._now)
 
     def _respond(self, response: bytes | None) -> None:
         if response:

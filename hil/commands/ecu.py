@@ -56,6 +56,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="write cycle times, overruns, DTCs and counts (.json) at the end",
     )
+    parser.add_argument(
+        "--dtc-file",
+        type=Path,
+        metavar="FILE",
+        help="non-volatile DTC memory (JSON): loaded at start, saved on change and at the "
+        "end, so DTCs survive a restart (default: none, the memory starts empty)",
+    )
     add_auth_argument(parser, "the ECU sends an authenticator after each request")
     add_bus_arguments(parser)
     parser.set_defaults(func=run)
@@ -65,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     from espsim.dbc import Codec
     from espsim.ecu.calibration import load_calibration
     from espsim.ecu.plugins import ECUS, validate
+    from espsim.ecu.uds.config import UdsConfig
     from espsim.hil.bus.opening import open_bus
     from espsim.hil.commands.plant import checked_key
     from espsim.hil.loop.realtime import announce, run_realtime, stop_on_signals, write_json
@@ -89,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
             ecu=args.ecu,
             ecu_fmu=fmu,
             auth_key=auth_key,
+            uds=None if args.dtc_file is None else UdsConfig(dtc_file=args.dtc_file),
         )
         name = args.ecu if fmu is None else fmu.label
         announce(f"espsim ecu ready: ECU {name}, calibration {calibration.name}")

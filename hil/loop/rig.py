@@ -41,6 +41,7 @@ from espsim.plant.vehicle import Vehicle, load_vehicle
 if TYPE_CHECKING:  # the ECU (numpy, scipy: 0.3 s) only where one is built, not for espsim plant
     from espsim.ecu.interface import EcuFactory
     from espsim.ecu.node import EcuNode
+    from espsim.ecu.uds.config import UdsConfig
     from espsim.hil.fmi.node import FmuEcuNode
 
 DEFAULT_ECU = "espsim"
@@ -194,10 +195,12 @@ def build_ecu(
     ecu: str | EcuFactory = DEFAULT_ECU,
     ecu_fmu: EcuFmu | None = None,
     auth_key: Path | None = None,
+    uds: UdsConfig | None = None,
 ) -> EcuNode | FmuEcuNode:
     """The ECU node on ``bus``: the FMU ``ecu_fmu`` if given (:mod:`espsim.hil.fmi`), else
     the ECU algorithm ``ecu`` (espsim's ESP function by default) with ``calibration``; with
-    ``auth_key`` it sends an authenticator after each secured request."""
+    ``auth_key`` it sends an authenticator after each secured request; ``uds`` configures
+    espsim's ECU's UDS server (a DTC file: non-volatile memory)."""
     node: EcuNode | FmuEcuNode
     if ecu_fmu is not None:
         from espsim.hil.fmi.node import build_fmu_ecu
@@ -208,7 +211,9 @@ def build_ecu(
 
         factory = load_plugin(ECUS, ecu)
         try:
-            node = EcuNode(bus, codec, calibration, enabled=esp, sync_on=sync_on, algorithm=factory)
+            node = EcuNode(
+                bus, codec, calibration, enabled=esp, sync_on=sync_on, algorithm=factory, uds=uds
+            )
         except Exception as exc:
             name = ecu if isinstance(ecu, str) else repr(ecu)
             raise PluginError(f"ECU {name!r} failed to start: {type(exc).__name__}: {exc}") from exc

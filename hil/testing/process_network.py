@@ -49,6 +49,8 @@ class NetworkConfig:
     seed: int = 0
     channel: str = "vcan0"
     stats_interval_s: float = 0.1
+    ecu_args: tuple[str, ...] = ()
+    """More options of ``espsim ecu`` (e.g. ``--dtc-file``)."""
     log: Path | None = None
     """Where ``python -m can.logger`` records the channel, started before the nodes (so it
     sees every frame the bus carries); None: no logger."""
@@ -114,6 +116,7 @@ class ProcessNetwork:
         elif name == "ecu":
             summary = self.work / f"ecu-{self.starts['ecu'] + 1}.json"
             args = ["ecu", "--calibration", cfg.calibration, "--summary", str(summary)]
+            args += cfg.ecu_args
         else:
             raise ValueError(f"start_node takes 'plant' or 'ecu', not {name!r}")
         child = self._spawn(name, [*args, *bus_arguments(self.bus_kwargs)])

@@ -177,7 +177,35 @@ def test_expect_dtc_and_read_dtc_in_process_mode(sil: Sil, faults: Faults) -> No
     sil.run(1.0)
     assert diag_json(ecu_bus, "clear-dtc") == {"cleared": True}
     assert diag_json(ecu_bus, "read-dtc") == []
+    sas = sil.last("SAS_SteeringAngle", "SAS_SteeringWheelAngle")
+    over = sil.last("ESP_Monitor", "ESPMon_OverrunCount")
+    print(f"after the clear at t={sil.now:.2f} s: {sil.rig.read_dtcs()}, last SAS {sas}, {over}")
     from espsim.hil.testing.sil import ExpectationError
 
-    with pytest.raises(ExpectationError, match=r"DTC U0126: expected active within 0\.3 s"):
-        sil.expect_dtc("U0126", within=0.3)
+    # the lockstep message, read over UDS: a DTC that does not come
+    with pytest.raises(
+        ExpectationError,
+        match=r"DTC C0196: expected active within 0\.3 s \(t=[0-9.]+ to [0-9.]+ s\); "
+        r"active: .*; stored since clear: ",
+    ):
+        sil.expect_dtc("C0196", within=0.3)
+
+
+def test_the_dtc_memory_survives_an_ecu_restart_with_a_dtc_file(tmp_path: Path) -> None:
+    dtc_file = tmp_path / "dtcs.json"
+    config = NetworkConfig(ecu_args=("--dtc-file", str(dtc_file)))
+    with ProcessNetwork(tmp_path, config) as net:
+        time.sleep(1.0)
+        net.pause("plant")  # every sensor message stops: lost-communication DTCs
+        time.sleep(0.5)
+        net.resume("plant")
+        time.sleep(1.0)
+        before = {d["code"]: d for d in diag_json(net.bus_kwargs, "read-dtc")}
+        assert "U0126" in before
+        net.restart("ecu")  # SIGTERM: the ECU saves its memory, the new one loads it
+        time.sleep(0.5)
+        after = {d["code"]: d for d in diag_json(net.bus_kwargs, "read-dtc")}
+        print(f"DTCs before the restart: {sorted(before)}; after: {sorted(after)}")
+        assert dtc_file.exists()
+        assert "U0126" in after and not after["U0126"]["test_failed"]  # stored, not failing
+        assert after["U0126"]["confirmed"]
