@@ -121,7 +121,8 @@ def test_a_request_flood_does_not_make_the_ecu_miss_its_deadline(net: ProcessNet
     mon = codec.network.message("ESP_Monitor")
 
     def monitor() -> tuple[float, float]:  # overrun count, cycle time max in the last frame
-        last = next(f for f in reversed(net.snapshot()) if f.arbitration_id == mon.frame_id)
+        last = next((f for f in reversed(net.snapshot()) if f.arbitration_id == mon.frame_id), None)
+        assert last is not None, "no ESP_Monitor frame from the ECU"
         v = mon.cantools_message.decode(last.data, decode_choices=False)
         return float(v["ESPMon_OverrunCount"]), float(v["ESPMon_CycleTimeMax"])
 
@@ -132,7 +133,7 @@ def test_a_request_flood_does_not_make_the_ecu_miss_its_deadline(net: ProcessNet
         float(mon.cantools_message.decode(f.data, decode_choices=False)["ESPMon_CycleTimeMax"])
         for f in net.snapshot()[-1000:]
         if f.arbitration_id == mon.frame_id
-    ]
+    ] or [0.0]
     with can.Bus(**net.bus_kwargs) as bus:
         client = stepped_client(bus, codec.network, sleeping_step(0.0002), time.monotonic)
         requests = 0
@@ -149,10 +150,10 @@ def test_a_request_flood_does_not_make_the_ecu_miss_its_deadline(net: ProcessNet
         float(mon.cantools_message.decode(f.data, decode_choices=False)["ESPMon_CycleTimeMax"])
         for f in frames
         if f.arbitration_id == mon.frame_id
-    ]
+    ] or [0.0]
     status = codec.network.message("ESP_Status").frame_id
     times = [f.t for f in frames if f.arbitration_id == status]
-    gaps = sorted(b - a for a, b in itertools.pairwise(times))
+    gaps = sorted(b - a for a, b in itertools.pairwise(times)) or [0.0]
     print(
         f"process flood: {requests} requests in 5 s ({requests / 5:.0f}/s), "
         f"{overruns_after - overruns_before:g} overruns, ESP_Monitor cycle max "
