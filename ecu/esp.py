@@ -364,7 +364,13 @@ class EspFunction:
             return
         if self.state is EspState.INIT:
             healthy = all(h.age_s is not None for h in (inp.sas, inp.imu, inp.wss, inp.hcu))
-            if healthy:
+            usable = (  # this cycle: a first frame (E2E INITIAL) is seen but not yet used
+                inp.steering_wheel_rad is not None
+                and inp.yaw_rate_rad_s is not None
+                and inp.wheel_speeds_mps is not None
+                and inp.pressures_bar is not None
+            )
+            if healthy and usable:  # Ready only with an estimate to report
                 self.state = EspState.READY
             return
         if self.state is EspState.DEGRADED and not self._recovered.update(True, now):

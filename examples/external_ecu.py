@@ -155,8 +155,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"no DBC at {args.dbc}: give --dbc PATH (espsim's dbc/esp.dbc)")
 
     db = cantools.database.load_file(str(args.dbc))
-    channels = {m.name: E2EChannel(m) for m in db.messages}
-    by_id = {m.frame_id: channels[m.name] for m in db.messages}
+    protected = [m for m in db.messages if "E2E_DataIDList" in m.dbc.attributes]  # not DIAG_*
+    channels = {m.name: E2EChannel(m) for m in protected}
+    by_id = {m.frame_id: channels[m.name] for m in protected}
     controller = YawController(args)
     stop = False
 
