@@ -188,6 +188,10 @@ class SteppedConnection(BaseConnection):
             self._step()
 
     def empty_rxqueue(self) -> None:
+        """Before a request: drop every response already on the bus, not only those already
+        assembled (another tester's responses on 0x77D reach this one too, and would otherwise
+        be read as the answer to the next request)."""
+        self.stack.process()
         while self.stack.available():
             self.stack.recv()
 

@@ -180,7 +180,11 @@ def test_expect_dtc_and_read_dtc_in_process_mode(sil: Sil, faults: Faults) -> No
     assert diag_json(ecu_bus, "read-dtc") == []
     sas = sil.last("SAS_SteeringAngle", "SAS_SteeringWheelAngle")
     over = sil.last("ESP_Monitor", "ESPMon_OverrunCount")
-    print(f"after the clear at t={sil.now:.2f} s: {sil.rig.read_dtcs()}, last SAS {sas}, {over}")
+    after = sil.rig.read_dtcs()
+    print(f"after the clear at t={sil.now:.2f} s: {after}, last SAS {sas}, {over}")
+    # the rig's tester saw espsim diag's responses on 0x77D too: they must not be read as its
+    # own (they were: U0126 0xAF, the status in the earlier read-dtc's answer)
+    assert after == []
     from espsim.hil.testing.sil import ExpectationError
 
     # the lockstep message, read over UDS: a DTC that does not come
