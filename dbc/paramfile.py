@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import stat
 import sys
 import types
@@ -93,22 +94,33 @@ def resolve(name_or_path: str | Path, directory: Path, what: str) -> Path:
     raise ParameterError(text, "", f"no such {what}; packaged: {', '.join(packaged(directory))}")
 
 
+def regular_file(
+    path: Path, kind: str, error: type[ParameterError] = ParameterError
+) -> os.stat_result:
+    """``path``'s stat when it is a regular file; else ``error`` naming it (missing, not
+    readable, a directory, a device or a pipe: reading one of those may never end), with
+    ``kind`` (e.g. "a TOML file") saying what to give instead."""
+    name = str(path)
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise error(name, "", "no such file") from None
+    except OSError as exc:
+        raise error(name, "", f"cannot read: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise error(name, "", f"is a directory; give {kind}")
+    if not stat.S_ISREG(info.st_mode):
+        raise error(name, "", f"not a regular file (a device or a pipe); give {kind}")
+    return info
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file. Whatever is wrong with it (missing, a directory, a device or pipe,
     unreadable, larger than :data:`~dbc.limits.MAX_PARAMETER_FILE_BYTES`, not UTF-8, not
     TOML) raises ParameterError naming the file and what to do."""
     file = Path(path)
     name = str(file)
-    try:
-        info = file.stat()
-    except FileNotFoundError:
-        raise ParameterError(name, "", "no such file") from None
-    except OSError as exc:
-        raise ParameterError(name, "", f"cannot read: {exc.strerror or exc}") from None
-    if stat.S_ISDIR(info.st_mode):
-        raise ParameterError(name, "", "is a directory; give a TOML file")
-    if not stat.S_ISREG(info.st_mode):
-        raise ParameterError(name, "", "not a regular file (a device or a pipe); give a TOML file")
+    info = regular_file(file, "a TOML file")
     limit = MAX_PARAMETER_FILE_BYTES
     if info.st_size > limit:
         raise ParameterError(

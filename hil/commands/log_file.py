@@ -5,7 +5,6 @@ is one :class:`LogFileError` naming the file and the frame where reading stopped
 from __future__ import annotations
 
 import numbers
-import stat
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -13,6 +12,7 @@ import can
 from can.io.player import MESSAGE_READERS
 
 from espsim.dbc.errors import LogFileError
+from espsim.dbc.paramfile import regular_file
 
 __all__ = ["LogFileError", "log_format", "read_log"]
 
@@ -40,15 +40,7 @@ def read_log(path: Path) -> Iterator[can.Message]:
     """The frames of the log at ``path``, in order; a file that cannot be read to its end
     raises ParameterError naming it and the frame (1-based) that did not read."""
     name = str(path)
-    try:
-        info = path.stat()
-    except FileNotFoundError:
-        raise LogFileError(name, "", "no such file") from None
-    except OSError as exc:
-        raise LogFileError(name, "", f"cannot read: {exc.strerror or exc}") from None
-    if not stat.S_ISREG(info.st_mode):
-        what = "a directory" if stat.S_ISDIR(info.st_mode) else "not a regular file"
-        raise LogFileError(name, "", f"{what}; give a log file")
+    regular_file(path, "a log file", LogFileError)
     kind = log_format(path)
     count = 0
     try:
