@@ -181,8 +181,9 @@ class SignalFault(MessageFault):
     def __post_init__(self) -> None:
         super().__post_init__()
         self._text("signal", self.signal)
-        if self.counter not in ("continue", "freeze"):
-            self._bad("counter", self.counter, "must be 'continue' or 'freeze'")
+        policy: object = self.counter  # checked at run time: a caller may pass any string
+        if policy not in ("continue", "freeze"):
+            self._bad("counter", policy, "must be 'continue' or 'freeze'")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -8,8 +8,9 @@ import json
 import os
 import signal
 import subprocess
+import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -263,6 +264,29 @@ def _start_run(
     return proc, temp
 
 
+def _drain(proc: subprocess.Popen[str]) -> Callable[[], tuple[str, str]]:
+    """Read ``proc``'s stdout and stderr in a thread as it runs; the returned function waits
+    (at most 60 s) for them once it has ended."""
+    result: list[tuple[str, str]] = []
+    reader = threading.Thread(target=lambda: result.append(proc.communicate()), daemon=True)
+    reader.start()
+
+    def outputs() -> tuple[str, str]:
+        reader.join(60.0)
+        assert result, "the process's output did not end within 60 s of its exit"
+        return result[0]
+
+    return outputs
+
+
+def take_for(bus: can.BusABC, into: list[can.Message], seconds: float) -> None:
+    """Append to ``into`` what ``bus`` receives for ``seconds`` (bounded however busy it is)."""
+    until = time.monotonic() + seconds
+    while (left := until - time.monotonic()) > 0:
+        if (msg := bus.recv(min(left, 0.01))) is not None:
+            into.append(msg)
+
+
 @pytest.fixture
 def bus_server() -> Iterator[tuple[subprocess.Popen[str], list[str]]]:
     """``espsim bus`` on a free port: the process and the bus arguments of a client."""
@@ -326,27 +350,28 @@ def test_on_a_given_bus_the_recorder_keeps_what_an_independent_logger_saw(
     seen: list[can.Message] = []
     with can.Bus(interface="socketcand", channel="vcan0", host="127.0.0.1", port=port) as bus:
         proc, temp = _start_run(tmp_path, *bus_args)
+        outputs = _drain(proc)  # a full stderr pipe would block it
         try:
             imu = CODEC.network.message("IMU_YawRateAccel").frame_id
 
             def running() -> bool:  # about 1 s of the scenario: 100 IMU frames
-                while (msg := bus.recv(0.01)) is not None:
-                    seen.append(msg)
+                take_for(bus, seen, 0.2)  # bounded: a busy bus must not keep us here
                 return sum(m.arbitration_id == imu for m in seen) >= 100
 
             wait_until(running, STARTUP_S, "the car running")
             proc.send_signal(signal.SIGTERM)
-            while proc.poll() is None:
-                if (msg := bus.recv(0.01)) is not None:
-                    seen.append(msg)
-            out, err = proc.communicate(timeout=60)
+            deadline = time.monotonic() + 60.0
+            while proc.poll() is None and time.monotonic() < deadline:
+                take_for(bus, seen, 0.05)
         finally:
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
-        while (msg := bus.recv(0.5)) is not None:  # what was still on its way to us
+        quiet_until = time.monotonic() + 10.0  # what was still on its way to us
+        while time.monotonic() < quiet_until and (msg := bus.recv(0.5)) is not None:
             seen.append(msg)
-    assert proc.returncode == 143, err
+    out, err = outputs()
+    assert proc.returncode == 143, f"exit {proc.returncode} (killed after 60 s if -9): {err}"
     report = json.loads(out)
     logged = _frames_in(Path(report["log"]))
     print(f"given bus, SIGTERM: {logged} frames logged, {len(seen)} seen by another client")
