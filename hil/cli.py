@@ -228,7 +228,12 @@ def failure_text(exc: BaseException | None) -> str:
     if isinstance(exc, ConnectionRefusedError):
         return f"nothing listens at the bus address ({exc.strerror}); start espsim bus first"
     if isinstance(exc, can.CanError):
-        return f"CAN bus: {exc}; {BUS_HINT}"
+        cause = exc.__cause__ or exc.__context__
+        if isinstance(cause, (BrokenPipeError, ConnectionResetError, ConnectionAbortedError)):
+            return f"lost the bus connection ({cause.strerror or type(cause).__name__}); {BUS_HINT}"
+        # python-can's socketcand client puts a formatted traceback into its message
+        text = str(exc).split("Traceback (most recent call last)")[0].strip()
+        return f"CAN bus: {text}; {BUS_HINT}"
     if isinstance(exc, MemoryError):
         return "out of memory; ask for a shorter run or fewer points (see --help for limits)"
     if isinstance(exc, OSError) and exc.filename is not None:

@@ -108,10 +108,7 @@ def run_realtime(
             for node in nodes:
                 node.poll(now)
         except (ConnectionError, can.CanError) as exc:  # a send or receive on a lost bus
-            gone = watcher.explain(exc) if watcher is not None else None
-            if gone is None:
-                raise
-            raise gone from None
+            raise _explained(watcher, exc) from None
         finally:
             if batch is not None:
                 batch.end()
@@ -129,13 +126,22 @@ def run_realtime(
             spin_from = min(next_tick, max(now, due - SPIN_S))
             spin_until = min(next_tick, due + SPIN_GRACE_S)
         msg = None
-        if spin_from > now:
-            msg = wake_bus.recv(timeout=spin_from - now)
-        while msg is None and clock.now() < spin_until:
-            msg = wake_bus.recv(timeout=0.0)
+        try:
+            if spin_from > now:
+                msg = wake_bus.recv(timeout=spin_from - now)
+            while msg is None and clock.now() < spin_until:
+                msg = wake_bus.recv(timeout=0.0)
+        except (ConnectionError, can.CanError) as exc:  # the wake-up bus lost while waiting
+            raise _explained(watcher, exc) from None
         if msg is not None:
             taker.on_frame(msg, clock.now())
     return now
+
+
+def _explained(watcher: BusWatch | None, exc: Exception) -> Exception:
+    """The :class:`BusLostError` behind a failed send or receive, else ``exc`` itself."""
+    gone = watcher.explain(exc) if watcher is not None else None
+    return exc if gone is None else gone
 
 
 def write_json(path: Path | None, data: dict[str, Any]) -> None:

@@ -83,6 +83,35 @@ def test_a_broken_bus_socket_is_an_error_not_a_quiet_exit(
         assert "bus" in fail(["ecu"], capsys)
 
 
+def test_python_cans_receive_failure_is_one_line_without_its_traceback(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """python-can's socketcand client raises ``CanError(f"Failed to receive: {exc}
+    {traceback.format_exc()}") from exc``: a reset connection is a lost bus, and no other
+    receive failure lets the embedded traceback through (it did, CI of 4ff9d9d)."""
+    import traceback
+
+    import can
+
+    import espsim.hil.commands.ecu as command
+
+    def receive_failure(cause: Exception) -> can.CanError:
+        try:
+            raise cause
+        except Exception as exc:  # the way python-can builds it (raise ... from exc)
+            failure = can.CanError(f"Failed to receive: {exc}  {traceback.format_exc()}")
+            failure.__cause__ = exc
+            return failure
+
+    reset = receive_failure(ConnectionResetError(104, "Connection reset by peer"))
+    monkeypatch.setattr(command, "run", _raising(reset))
+    line = fail(["ecu"], capsys)
+    assert "lost the bus connection (Connection reset by peer)" in line, line
+    monkeypatch.setattr(command, "run", _raising(receive_failure(ValueError("bad frame"))))
+    line = fail(["ecu"], capsys)
+    assert line.startswith("espsim: error: CAN bus: Failed to receive: bad frame;"), line
+
+
 def test_output_to_a_closed_pipe_is_quiet() -> None:
     """`espsim dbc --json | head -c0`: the reader has gone before espsim writes."""
     child = subprocess.Popen(

@@ -176,12 +176,28 @@ def test_expect_dtc_and_read_dtc_in_process_mode(sil: Sil, faults: Faults) -> No
     assert {s["did"] for s in sas["snapshots"]} == {"0100", "0101", "0107", "0104"}
     print(f"read-dtc in process mode: {sas}")
     sil.run(1.0)
-    assert diag_json(ecu_bus, "clear-dtc") == {"cleared": True}
-    assert diag_json(ecu_bus, "read-dtc") == []
-    sas = sil.last("SAS_SteeringAngle", "SAS_SteeringWheelAngle")
-    over = sil.last("ESP_Monitor", "ESPMon_OverrunCount")
-    after = sil.rig.read_dtcs()
-    print(f"after the clear at t={sil.now:.2f} s: {after}, last SAS {sas}, {over}")
+    # A clear empties the memory; a DTC read after it is a new failure, and only a new failure
+    # the ECU reported on the bus (ESP_ActiveDTCs > 0 after the clear) excuses one. On CI's
+    # loaded machine (load 8 on 2 cores) the ECU once went > 30 ms without inputs right after
+    # the clear: all five lost-communication DTCs were stored again (status 0x2E). Such a
+    # round is repeated, at most three times.
+    for _ in range(3):
+        cleared_at = sil.now
+        assert diag_json(ecu_bus, "clear-dtc") == {"cleared": True}
+        read = diag_json(ecu_bus, "read-dtc")
+        sas = sil.last("SAS_SteeringAngle", "SAS_SteeringWheelAngle")
+        over = sil.last("ESP_Monitor", "ESPMon_OverrunCount")
+        after = sil.rig.read_dtcs()
+        sil.run(0.1)
+        t, active = sil.signal("ESP_Status", "ESP_ActiveDTCs")
+        new_failure = bool((active[t > cleared_at] > 0).any())
+        print(
+            f"after the clear at t={cleared_at:.2f} s: espsim diag {read}, the rig {after}, "
+            f"last SAS {sas}, {over}, a DTC active on the bus since: {new_failure}"
+        )
+        if not new_failure:
+            break
+    assert read == []
     # the rig's tester saw espsim diag's responses on 0x77D too: they must not be read as its
     # own (they were: U0126 0xAF, the status in the earlier read-dtc's answer)
     assert after == []
