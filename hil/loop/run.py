@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from espsim.dbc.errors import ParameterError
 from espsim.dbc.limits import MAX_LOCKSTEP_DURATION_S, MIN_RUN_DURATION_S
@@ -14,6 +14,9 @@ from espsim.hil.loop.interrupt import RunInterrupted, StopSignals
 from espsim.hil.loop.rig import LockstepRig, Setup
 from espsim.hil.report.recorder import close_log, open_log
 from espsim.hil.report.trace import Trace, TruthTrace
+
+if TYPE_CHECKING:
+    from espsim.hil.testing.faults import Fault
 
 
 @dataclass(frozen=True)
@@ -34,6 +37,9 @@ class RunConfig(Setup):
     """Real time: the user's program as the ECU (:mod:`espsim.hil.loop.external`)."""
     ecu_wait_s: float | None = None
     """Real time, an external ECU: how long to wait for its first brake request (s)."""
+    faults: tuple[Fault, ...] = ()
+    """Lockstep: faults of :mod:`espsim.hil.testing.faults` injected between the plant and
+    the ECU (a gateway joins their two channels, as in the SIL fixture)."""
 
     @property
     def duration(self) -> float:
@@ -91,7 +97,7 @@ def run_lockstep(cfg: RunConfig, signals: StopSignals | None = None) -> RunResul
     writer = open_log(cfg.log_path)
     error = None
     try:
-        with LockstepRig(cfg, bus=cfg.bus, writer=writer) as rig:
+        with LockstepRig(cfg, bus=cfg.bus, writer=writer, **_fault_rules(cfg)) as rig:
             recorder = rig.recorder
             start = time.perf_counter()
             try:
@@ -122,6 +128,20 @@ def run_lockstep(cfg: RunConfig, signals: StopSignals | None = None) -> RunResul
     )
     result.evaluation = evaluate(cfg, result)
     return result
+
+
+def _fault_rules(cfg: RunConfig) -> dict[str, Any]:
+    """The rig's arguments for ``cfg.faults``: a codec, a gateway rule and a frame source."""
+    if not cfg.faults:
+        return {}
+    from espsim.dbc import Codec
+    from espsim.hil.testing.injector import FaultInjector
+
+    codec = Codec()
+    injector = FaultInjector(codec, seed=cfg.seed)
+    for fault in cfg.faults:
+        injector.add(fault)
+    return {"codec": codec, "gateway_rules": [injector], "sources": [injector.tick]}
 
 
 def evaluate(cfg: RunConfig, result: RunResult) -> dict[str, Any]:

@@ -167,7 +167,12 @@ def available_scenarios() -> list[str]:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A packaged scenario by name, or a TOML file by path; every key checked."""
     path = resolve(name_or_path, SCENARIO_DIR, "scenario")
-    data = dict(read_toml(path))
+    return scenario_from_data(read_toml(path), path)
+
+
+def scenario_from_data(toml: dict[str, Any], path: Path) -> Scenario:
+    """The scenario in ``toml`` (a scenario file's tables, as read from ``path``)."""
+    data = dict(toml)
     file = str(path)
     kind = data.get("maneuver")
     if not isinstance(kind, str) or kind not in MANEUVERS:  # a list or table is no kind
