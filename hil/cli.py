@@ -57,6 +57,11 @@ COMMANDS: tuple[Command, ...] = (
     Command("ecus", "ecus", "list the ECU algorithms and components --ecu and calibrations name"),
     Command("series", "series", "the FMVSS 126 sine-with-dwell amplitude series, ESP off and on"),
     Command(
+        "campaign",
+        "campaign",
+        "sweep a matrix of run parameters on all cores or a Dask cluster, resumable",
+    ),
+    Command(
         "bench",
         "bench",
         "measure real-time factor, ECU compute, latency, jitter, loss and throughput",

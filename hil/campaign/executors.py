@@ -3,7 +3,7 @@ pool here, Dask's ``distributed`` in :mod:`espsim.hil.campaign.dask_pool`.
 
 A worker process that dies (SIGKILL, out of memory) breaks the local pool: the pool does not
 retry (a run that kills its worker would do it again); :class:`LocalPool` raises
-:class:`WorkerLost` after the rows already yielded, and the campaign ends telling the user to
+:class:`WorkerLostError` after the rows already yielded, and the campaign ends telling the user to
 rerun the same command, which resumes with the runs not yet recorded.
 """
 
@@ -25,12 +25,12 @@ Row = dict[str, object]
 RunFn = Callable[["RunSpec"], Row]
 
 
-class MissingExtra(EspsimError):
+class MissingExtra(EspsimError):  # noqa: N818 (the name other modules import)
     """An optional dependency is not installed; the message names the extra to install
     (``pip install 'espsim[dask]'``)."""
 
 
-class WorkerLost(EspsimError):
+class WorkerLostError(EspsimError):
     """A worker process died before its run was done; the rows yielded before are kept."""
 
 
@@ -42,9 +42,19 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
-def _ignore_sigint() -> None:
-    """In a worker: Ctrl-C is the campaign's to handle (it stops the workers itself)."""
+PRELOAD = ["espsim.hil.campaign.execute", "espsim.hil.loop.run", "espsim.hil.report.metrics"]
+"""Imported once by the fork server, so each worker starts with them (and numpy, scipy)."""
+
+
+def _start_worker() -> None:
+    """In a worker: Ctrl-C is the campaign's to handle (it stops the workers itself); the
+    parent's logging level (``-v``: :data:`espsim.hil.cli.VERBOSE_VARIABLE`)."""
+    import logging
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    verbose = os.environ.get("ESPSIM_VERBOSE", "0")
+    level = logging.WARNING - 10 * (int(verbose) if verbose.isdigit() else 0)
+    logging.basicConfig(level=max(logging.DEBUG, level), format="espsim worker: %(message)s")
 
 
 class LocalPool:
@@ -77,7 +87,7 @@ class LocalPool:
                     row = future.result()
                 except BrokenProcessPool:
                     lost = len(pending) + len(running) + 1
-                    raise WorkerLost(
+                    raise WorkerLostError(
                         f"a worker process died (killed, or out of memory): {lost} runs not "
                         "done; rerun the same command to resume"
                     ) from None
@@ -90,9 +100,9 @@ class LocalPool:
         if self._pool is None:
             # forkserver: workers fork from a clean server, never from a threaded parent
             context = multiprocessing.get_context("forkserver")
-            context.set_forkserver_preload(["espsim.hil.campaign.execute"])
+            context.set_forkserver_preload(PRELOAD)
             self._pool = ProcessPoolExecutor(
-                self.workers, mp_context=context, initializer=_ignore_sigint
+                self.workers, mp_context=context, initializer=_start_worker
             )
         return self._pool
 
