@@ -42,7 +42,12 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
-PRELOAD = ["espsim.hil.campaign.execute", "espsim.hil.loop.run", "espsim.hil.report.metrics"]
+PRELOAD = [
+    "espsim.hil.campaign.execute",
+    "espsim.hil.loop.run",
+    "espsim.hil.report.metrics",
+    "espsim.ecu.node",
+]
 """Imported once by the fork server, so each worker starts with them (and numpy, scipy)."""
 
 

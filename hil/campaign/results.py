@@ -85,9 +85,10 @@ class ResultsWriter:
     row); with ``retry_errors`` the rows with an error are dropped, so their runs run again.
     """
 
-    def __init__(self, path: Path, *, retry_errors: bool = False) -> None:
+    def __init__(self, path: Path | None, *, retry_errors: bool = False) -> None:
         self.path = path
-        old = read_rows(path)
+        """None: the rows are kept in memory only."""
+        old = read_rows(path) if path is not None else []
         kept: dict[str, Row] = {}
         for row in old:
             if not (retry_errors and row.get("error")):
@@ -97,18 +98,23 @@ class ResultsWriter:
         """How many rows were there when it opened (after dropping)."""
         self._columns = columns(self.rows)
         self._file: TextIO | None = None
+        if path is None:
+            return
         path.parent.mkdir(parents=True, exist_ok=True)
         if len(self.rows) != len(old) or not path.exists() or not _ends_clean(path):
             self._rewrite()
         self._open()
 
     def _open(self) -> None:
+        assert self.path is not None
         self._file = self.path.open("a", encoding="utf-8", newline="")
         self._csv = csv.DictWriter(self._file, self._columns, extrasaction="raise")
 
     def write(self, row: Row) -> None:
         """Record ``row`` now (flushed); a new column rewrites the file with it."""
         self.rows.append(row)
+        if self.path is None:
+            return
         if any(key not in self._columns for key in row):
             self._columns = columns([row], self._columns)
             self._rewrite()
@@ -118,6 +124,8 @@ class ResultsWriter:
         self._file.flush()
 
     def _rewrite(self, order: Sequence[Row] | None = None) -> None:
+        if self.path is None:
+            return
         if self._file is not None:
             self._file.close()
             self._file = None
