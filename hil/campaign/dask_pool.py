@@ -28,8 +28,7 @@ import uuid
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING
 
-from espsim.dbc.errors import EspsimError
-from espsim.hil.campaign.executors import MissingExtra
+from espsim.hil.campaign.executors import MissingExtra, WorkerLostError
 from espsim.hil.campaign.spec import RunSpec
 
 if TYPE_CHECKING:
@@ -44,8 +43,9 @@ LOCAL = "local"
 Row = dict[str, object]
 
 
-class DaskError(EspsimError, RuntimeError):
-    """The Dask cluster cannot be reached or lost runs; the message says which and what to do."""
+class DaskError(WorkerLostError, RuntimeError):
+    """The Dask cluster cannot be reached or lost runs; the message says which and what to do
+    (a :class:`WorkerLostError`: the campaign keeps its rows and a rerun does the rest)."""
 
 
 def _require_distributed() -> None:

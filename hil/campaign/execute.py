@@ -6,6 +6,7 @@ import math
 import os
 import socket
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -21,11 +22,14 @@ LOCKSTEP_BUS = "virtual"
 """The in-process bus of a campaign's runs: python-can's, as ``espsim series`` always ran."""
 
 
-def execute_run(run: RunSpec) -> dict[str, object]:
+def execute_run(
+    run: RunSpec, *, config: Callable[[RunSpec], RunConfig] | None = None
+) -> dict[str, object]:
     """The row of ``run``: its id, index, seed, parameters, verdict, error text ("" if none),
     wall time (s), worker (host:pid) and every metric as ``m.<name>``. Never raises for a
     run that fails: its row has ``error`` = "ExcType: message" (a KeyboardInterrupt still
-    ends the caller)."""
+    ends the caller). ``config``: how the run's lockstep configuration is made (default
+    :func:`run_config`, from the parameters)."""
     from espsim.hil.loop.run import run_lockstep
     from espsim.hil.report.metrics import metrics
 
@@ -34,7 +38,7 @@ def execute_run(run: RunSpec) -> dict[str, object]:
     row.update(verdict=None, error="")
     start = time.perf_counter()
     try:
-        cfg = run_config(run)
+        cfg = (config or run_config)(run)
         report: Any = metrics(cfg, run_lockstep(cfg))
     except Exception as exc:  # the run's failure is its result: recorded, never lost
         row["error"] = " ".join(f"{type(exc).__name__}: {exc}".split())
@@ -47,7 +51,10 @@ def execute_run(run: RunSpec) -> dict[str, object]:
     return row
 
 
-def _number(value: object) -> float | None:
+def _number(value: object) -> object:
+    """A metric as a cell: a float, true/false or text as it is; infinite or missing: None."""
+    if isinstance(value, (bool, str)):
+        return value
     if isinstance(value, (int, float)) and math.isfinite(value):
         return float(value)
     return None

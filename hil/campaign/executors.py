@@ -31,7 +31,8 @@ class MissingExtra(EspsimError):  # noqa: N818 (the name other modules import)
 
 
 class WorkerLostError(EspsimError):
-    """A worker process died before its run was done; the rows yielded before are kept."""
+    """Runs were lost (a worker process died, a cluster's scheduler went away) before they
+    were done; the rows yielded before are kept."""
 
 
 class Executor(Protocol):
@@ -87,16 +88,16 @@ class LocalPool:
             while pending and len(running) < 2 * self.workers:
                 running.add(pool.submit(fn, pending.pop()))
             done, running = wait(running, return_when=FIRST_COMPLETED)
+            broken = [f for f in done if isinstance(f.exception(), BrokenProcessPool)]
             for future in done:
-                try:
-                    row = future.result()
-                except BrokenProcessPool:
-                    lost = len(pending) + len(running) + 1
-                    raise WorkerLostError(
-                        f"a worker process died (killed, or out of memory): {lost} runs not "
-                        "done; rerun the same command to resume"
-                    ) from None
-                yield row
+                if future not in broken:
+                    yield future.result()
+            if broken:  # the rows that did complete are yielded first
+                lost = len(pending) + len(running) + len(broken)
+                raise WorkerLostError(
+                    f"a worker process died (killed, or out of memory): {lost} runs not "
+                    "done; rerun the same command to resume"
+                )
 
     def _start(self) -> ProcessPoolExecutor:
         import multiprocessing

@@ -37,7 +37,7 @@ def read_rows(path: Path) -> list[Row]:
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]  # a row cut short when the process died
     reader = csv.DictReader(io.StringIO(text))
-    if reader.fieldnames is None:
+    if not reader.fieldnames:  # nothing yet, or the empty header of a campaign without rows
         return []
     if "run_id" not in reader.fieldnames:
         raise ParameterError(str(path), "", "not a campaign results file (no run_id column)")

@@ -84,18 +84,18 @@ def run(args: argparse.Namespace) -> int:
 def make_executor(args: argparse.Namespace) -> tuple[Executor, str]:
     """The executor the options ask for and how the summary names it."""
     from espsim.dbc.errors import ParameterError
-    from espsim.hil.campaign.executors import LocalPool, MissingExtra
+    from espsim.hil.campaign.executors import LocalPool
 
     if args.dask is not None:
-        if args.workers is not None:
-            raise ParameterError("--workers", "", "is for the local pool, not with --dask")
-        try:
-            from espsim.hil.campaign.dask_pool import DaskExecutor
-        except ModuleNotFoundError as exc:
-            if exc.name != "espsim.hil.campaign.dask_pool":
-                raise
-            raise MissingExtra("--dask: not available in this build of espsim") from None
-        return DaskExecutor(args.dask), f"Dask at {args.dask}"
+        from espsim.hil.campaign.dask_pool import LOCAL, DaskExecutor
+
+        if args.workers is not None and args.dask != LOCAL:
+            raise ParameterError(
+                "--workers", "", "is for the local pool or --dask local, not a scheduler's"
+            )
+        workers = None if args.workers is None else int(args.workers)
+        executor = DaskExecutor(args.dask, workers=workers)
+        return executor, f"Dask at {args.dask}"
     pool = LocalPool(None if args.workers is None else int(args.workers))
     return pool, f"{pool.workers} local worker{'s' if pool.workers != 1 else ''}"
 

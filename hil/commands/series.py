@@ -7,6 +7,7 @@ import json
 from typing import TYPE_CHECKING
 
 from espsim.dbc.limits import MAX_SERIES_A, MIN_SERIES_A
+from espsim.hil.commands.campaign import WORKERS_RANGE
 from espsim.hil.commands.options import Range, add_ecu_argument, add_scenario_arguments, ranged
 
 if TYPE_CHECKING:
@@ -34,23 +35,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         ),
     )
     add_ecu_argument(parser)
+    parser.add_argument(
+        "--workers",
+        metavar="N",
+        **ranged(WORKERS_RANGE, "local worker processes (default: every core; 1: in this process)"),
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from espsim.ecu.calibration import load_calibration
-    from espsim.ecu.plugins import ECUS, validate
-    from espsim.hil.loop.rig import default_calibration
-    from espsim.hil.scenarios.series import run_series
-    from espsim.plant.vehicle import load_vehicle
+    """The series as a packaged campaign (:func:`espsim.hil.scenarios.series.series_runs`)
+    on the local pool; the table (or JSON) of the whole series, as before campaigns."""
+    import os
 
-    vehicle = load_vehicle(args.vehicle)
-    if args.mu is not None:
-        vehicle = vehicle.with_mu(args.mu)
-    calibration = load_calibration(args.calibration or default_calibration(vehicle, args.vehicle))
-    validate(ECUS, args.ecu)
-    summary = run_series(vehicle, calibration, max_a=args.max_a, seed=args.seed, ecu=args.ecu)
+    from espsim.hil.scenarios.series import run_series
+
+    workers = int(args.workers) if args.workers is not None else (os.cpu_count() or 1)
+    summary = run_series(
+        args.vehicle,
+        args.calibration,
+        mu=args.mu,
+        max_a=args.max_a,
+        seed=args.seed,
+        ecu=args.ecu,
+        workers=workers,
+    )
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
