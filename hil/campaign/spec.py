@@ -21,6 +21,7 @@
     message = "IMU_YawRateAccel"
     signal = "IMU_YawRate"
     offset = 5.0
+    start_s = 0.5
 
     [[exclude]]              # combinations left out: every key matches (a list: any of them)
     mu = 0.3

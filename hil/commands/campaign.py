@@ -31,7 +31,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers",
         metavar="N",
-        **ranged(WORKERS_RANGE, "local worker processes (default: every core; 1: in this process)"),
+        **ranged(
+            WORKERS_RANGE,
+            "local worker processes (default: every core; 1: in this process); with --dask "
+            "local: the LocalCluster's",
+        ),
     )
     parser.add_argument(
         "--dask",
