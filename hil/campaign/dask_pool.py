@@ -94,11 +94,13 @@ class DaskExecutor:
             raise DaskError(f"--workers must be at least 1, not {workers}")
         self.address = address
         self.retries = retries
+        self.workers = workers or os.cpu_count() or 1
+        """A local cluster's worker processes (``"local"`` only)."""
         self._cluster: LocalCluster | None = None
         self._client: Client
         if address == LOCAL:
             self._cluster = LocalCluster(
-                n_workers=workers or os.cpu_count() or 1,
+                n_workers=self.workers,
                 threads_per_worker=1,
                 processes=True,
                 host="127.0.0.1",

@@ -99,6 +99,8 @@ def make_executor(args: argparse.Namespace) -> tuple[Executor, str]:
             )
         workers = None if args.workers is None else int(args.workers)
         executor = DaskExecutor(args.dask, workers=workers)
+        if args.dask == LOCAL:
+            return executor, f"a Dask LocalCluster of {executor.workers} workers"
         return executor, f"Dask at {args.dask}"
     pool = LocalPool(None if args.workers is None else int(args.workers))
     return pool, f"{pool.workers} local worker{'s' if pool.workers != 1 else ''}"

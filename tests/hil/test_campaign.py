@@ -267,3 +267,45 @@ def test_the_plots_over_two_parameters_esp_on_and_off(tmp_path: Path) -> None:
         "esp.png",
         "metrics.png",
     ]
+
+
+def test_the_readme_example_is_the_packaged_example_and_loads() -> None:
+    root = Path(__file__).resolve().parents[2]
+    example = (root / "examples" / "campaign.toml").read_text()
+    readme = (root / "README.md").read_text()
+    assert f"```toml\n{example}```" in readme
+    campaign = load_campaign(root / "examples" / "campaign.toml")
+    runs = campaign.runs()
+    assert len(runs) == 32  # 3 x 3 x 2 x 2, less 4 excluded
+    assert campaign.plot == ("amplitude_a", "mu")
+    faulty = [r for r in runs if r.params["fault"] == "yaw-offset"]
+    assert faulty and all('"kind":"offset"' in r.fault_spec for r in faulty)
+    assert not any(r.params["mu"] == 0.3 and r.params["amplitude_a"] != 2.0 for r in faulty)
+
+
+def test_a_fault_of_the_matrix_is_injected_into_its_runs(tmp_path: Path) -> None:
+    from espsim.hil.campaign.execute import execute_run
+
+    path = write(
+        tmp_path,
+        """\
+[base]
+duration_s = 3.0
+amplitude_a = 4.0
+
+[matrix]
+fault = ["none", "yaw-offset"]
+
+[faults.yaw-offset]
+kind = "offset"
+message = "IMU_YawRateAccel"
+signal = "IMU_YawRate"
+offset = 20.0
+start_s = 0.0
+""",
+    )
+    clean, faulty = (execute_run(run) for run in load_campaign(path).runs())
+    assert clean["error"] == faulty["error"] == ""
+    metrics = [k for k in clean if k.startswith("m.") and isinstance(clean[k], float)]
+    assert metrics
+    assert any(clean[k] != faulty[k] for k in metrics)

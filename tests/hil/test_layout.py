@@ -34,7 +34,7 @@ def test_the_plant_and_the_ecu_nodes_are_built_only_by_the_rig() -> None:
 
 
 def test_every_room_is_a_package_with_a_docstring() -> None:
-    for room in ("bus", "loop", "scenarios", "report", "testing", "bench", "commands"):
+    for room in ("bus", "loop", "scenarios", "report", "testing", "bench", "commands", "campaign"):
         init = HIL / room / "__init__.py"
         assert init.is_file(), room
         assert init.read_text().lstrip().startswith('"""'), room
