@@ -140,6 +140,7 @@ class DaskExecutor:
         runs it names are the ones a rerun does again.
         """
         from distributed import as_completed
+        from distributed.comm.core import CommClosedError
 
         token = uuid.uuid4().hex[:12]  # keys unique to this call: a long-lived scheduler may
         # still hold another campaign's results under the same run id
@@ -155,7 +156,14 @@ class DaskExecutor:
             for future in as_completed(futures, loop=self._client.loop):
                 run = futures.pop(future)
                 if future.status == "finished":
-                    row: Row = future.result()
+                    try:
+                        row: Row = future.result()
+                    except (CommClosedError, OSError) as lost:  # the scheduler went mid-fetch
+                        raise DaskError(
+                            f"lost the Dask scheduler at {self._scheduler_address()} after "
+                            f"{done} of {len(runs)} runs (fetching run {run.run_id}: "
+                            f"{type(lost).__name__}); run the same command again to do the rest"
+                        ) from None
                     future.release()
                     done += 1
                     yield row
