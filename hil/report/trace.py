@@ -87,19 +87,21 @@ class Trace:
 
     def counts(self) -> dict[str, dict[str, int]]:
         """Per message: frames accepted, frames lost (counter gaps) and rejected."""
-        out = {}
-        for state in self.rx:  # decodes what is pending
-            counts = state.counts
-            accepted = sum(n for s, n in counts.items() if s.usable)
-            rejected = sum(
-                n for s, n in counts.items() if not s.usable and s is not MessageStatus.TIMEOUT
-            )
-            out[state.name] = {
-                "received": accepted,
-                "lost": state.lost_frames,
-                "rejected": rejected,
-            }
-        return out
+        return receiver_counts(self.rx)  # decodes what is pending
+
+
+def receiver_counts(rx: Receiver) -> dict[str, dict[str, int]]:
+    """Per message of ``rx``: frames accepted, lost (counter gaps) and rejected (not usable,
+    timeouts aside)."""
+    out = {}
+    for state in rx:
+        counts = state.counts
+        accepted = sum(n for s, n in counts.items() if s.usable)
+        rejected = sum(
+            n for s, n in counts.items() if not s.usable and s is not MessageStatus.TIMEOUT
+        )
+        out[state.name] = {"received": accepted, "lost": state.lost_frames, "rejected": rejected}
+    return out
 
 
 TRUTH_FIELDS = (
