@@ -16,10 +16,16 @@ MAX_PARAMETER_MAGNITUDE = 1e8
 largest packaged value is a cornering stiffness of 1.8e5 N/rad); keys with a physical bound
 check tighter ranges of their own."""
 
-MAX_LOCKSTEP_DURATION_S = 600.0
-"""s of simulated time of one lockstep run (``espsim run --lockstep``, a scenario's
-``duration_s``, ``espsim series``): the trace is kept in memory (measured peak RSS: 74 MB
-for 5 s, 96 MB for 60 s, so ≈ 0.4 MB per simulated s, ≈ 0.3 GB at 600 s)."""
+MAX_LOCKSTEP_DURATION_S = 28800.0
+"""s of simulated time of one lockstep run (``espsim run --lockstep``, ``run_lockstep``): a
+working day (8 h). Only a streaming scenario (the ``soak`` kind) may run that long: its run
+keeps bounded state (measured: the 8 h soak's figures are in the README's "Long runs and
+soak"); the others keep their whole trace, see :data:`MAX_TRACE_DURATION_S`."""
+
+MAX_TRACE_DURATION_S = 600.0
+"""s of simulated time of a lockstep run that keeps its whole trace in memory (every kind but
+``soak``; a scenario's ``duration_s``, ``espsim series``): measured peak RSS 136 MB at 60 s,
+218 MB at 300 s, so ≈ 0.33 MB per simulated s, ≈ 0.3 GB at 600 s."""
 
 MAX_REALTIME_DURATION_S = 3600.0
 """s of one real-time run (``espsim run``, ``espsim plant``): an hour of wall-clock time, the

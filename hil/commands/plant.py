@@ -82,11 +82,11 @@ def run(args: argparse.Namespace) -> int:
             bus,
             codec,
             seed=args.seed,
+            truth=args.truth is not None,  # kept only to be written
             truth_until_s=duration,
             auth_key=auth_key,
         )
         node, sim, truth = plant.node, plant.sim, plant.truth
-        assert truth is not None
         announce(f"espsim plant ready: {scenario.name}, {vehicle.name}, {duration:g} s")
         if args.start_on:
             wait_for_frame(bus, codec.network.message(args.start_on).frame_id, stop)
@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
             run_realtime([node], duration + HOLD_LIMIT_S, stop, clock, spin=args.spin, watch=bus)
     finally:
         bus.shutdown()
-    if args.truth is not None:
+    if args.truth is not None and truth is not None:
         args.truth.parent.mkdir(parents=True, exist_ok=True)
         truth.save(args.truth)
     summary = node.summary()

@@ -11,7 +11,12 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from espsim.hil.report.metrics import RunReport
 
-from espsim.dbc.limits import MAX_LOCKSTEP_DURATION_S
+from espsim.dbc.limits import (
+    MAX_LOCKSTEP_DURATION_S,
+    MAX_REALTIME_DURATION_S,
+    MAX_TRACE_DURATION_S,
+    MIN_RUN_DURATION_S,
+)
 from espsim.hil.commands.options import (
     Range,
     add_auth_argument,
@@ -22,6 +27,9 @@ from espsim.hil.commands.options import (
     ranged,
 )
 from espsim.hil.fmi.options import add_fmu_arguments, ecu_fmu_from_args
+
+RUN_DURATION_RANGE = Range(MIN_RUN_DURATION_S, MAX_LOCKSTEP_DURATION_S, "s")
+"""``espsim run --duration``: the longest of its modes; each mode checks its own limit."""
 
 DESCRIPTION = (
     "Run a scenario: by default the bus server, the plant process and the ECU "
@@ -34,8 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``espsim run``."""
     add_scenario_arguments(
         parser,
-        duration_help=f"simulated seconds (default: the scenario's; with --lockstep at most "
-        f"{MAX_LOCKSTEP_DURATION_S:g} s)",
+        duration_range=RUN_DURATION_RANGE,
+        duration_help=f"simulated seconds (default: the scenario's; real time at most "
+        f"{MAX_REALTIME_DURATION_S:g} s; --lockstep at most {MAX_TRACE_DURATION_S:g} s, a soak "
+        f"scenario {MAX_LOCKSTEP_DURATION_S:g} s)",
     )
     add_no_esp_argument(
         parser,
@@ -109,11 +119,18 @@ def build_config(args: argparse.Namespace) -> Any:
     )
     duration = args.duration if args.duration is not None else setup.scenario.duration_s
     lockstep = getattr(args, "lockstep", False)
-    if lockstep and duration > MAX_LOCKSTEP_DURATION_S:  # its trace is kept in memory
+    limit = MAX_REALTIME_DURATION_S
+    if lockstep:
+        limit = MAX_LOCKSTEP_DURATION_S if setup.scenario.kind.streaming else MAX_TRACE_DURATION_S
+    if duration > limit:
         where = "--duration" if args.duration is not None else str(setup.scenario.path)
-        raise ParameterError(
-            where, "", f"{duration:g} s: --lockstep runs at most {MAX_LOCKSTEP_DURATION_S:g} s"
-        )
+        if not lockstep:
+            why = "a real-time run lasts"
+        elif setup.scenario.kind.streaming:
+            why = "--lockstep runs"
+        else:  # its trace is kept in memory
+            why = f"--lockstep runs {setup.scenario.name!r} (it keeps its whole trace)"
+        raise ParameterError(where, "", f"{duration:g} s: {why} at most {limit:g} s")
     out: Path = args.out
     log = args.log if args.log is not None else out / f"{setup.scenario.name}.log"
     return RunConfig(
@@ -174,8 +191,6 @@ def _run(args: argparse.Namespace, signals: Any) -> int:
     errors = [result.error] if result.error else []
     json_path = out / f"{cfg.scenario.name}.json"
     if not args.no_plot:
-        from espsim.hil.report.plots import plot_run
-
         verdict = report["verdict"] or "-"
         title = (
             f"{cfg.scenario.description} — {cfg.vehicle.name}, μ {report['mu']:g}, "
@@ -183,7 +198,7 @@ def _run(args: argparse.Namespace, signals: Any) -> int:
         )
         png = out / f"{cfg.scenario.name}.png"
         try:
-            report["report"] = str(plot_run(result.trace, result.truth, title, png))
+            report["report"] = str(plot_report(result, title, png))
         except OSError as exc:  # a full disk: the metrics are still written if they can be
             errors.append(f"{png}: cannot write the report: {exc.strerror or exc}")
     if errors:
@@ -205,6 +220,19 @@ def _run(args: argparse.Namespace, signals: Any) -> int:
     if errors:
         return 1
     return 0 if report["ecu"]["fault"] is None else 1
+
+
+def plot_report(result: Any, title: str, png: Path) -> Path:
+    """The PNG report: the whole trace's, or a streaming run's (downsampled, event windows)."""
+    from espsim.hil.report.stream import StreamTrace
+
+    if isinstance(result.trace, StreamTrace):
+        from espsim.hil.report.stream_plots import plot_stream
+
+        return plot_stream(result.trace, title, png)
+    from espsim.hil.report.plots import plot_run
+
+    return plot_run(result.trace, result.truth, title, png)
 
 
 def check_process_bus(config: dict[str, Any] | None) -> dict[str, Any] | None:

@@ -33,6 +33,7 @@ from espsim.hil.loop.child_args import ecu_arguments as ecu_arguments
 from espsim.hil.loop.child_args import plant_arguments as plant_arguments
 from espsim.hil.loop.environment import plugin_environment
 from espsim.hil.loop.interrupt import RunInterrupted, StopSignals
+from espsim.hil.loop.procfs import RssWatch
 from espsim.hil.loop.rig import EXTERNAL_ECU
 from espsim.hil.loop.run import RunConfig, RunResult, evaluate
 from espsim.hil.report.recorder import (
@@ -43,6 +44,7 @@ from espsim.hil.report.recorder import (
     recording,
     replay,
 )
+from espsim.hil.report.stream import StreamTrace
 from espsim.hil.report.trace import Trace, TruthTrace
 
 STARTUP_TIMEOUT_S = 30.0
@@ -198,7 +200,12 @@ def run_processes(
     """
     signals = signals or StopSignals()
     codec = Codec()
-    trace = Trace(codec)
+    streaming = cfg.scenario.kind.streaming  # a soak: bounded trace, no truth kept
+    trace: Trace | StreamTrace = Trace(codec)
+    if streaming:
+        p = cfg.scenario.params
+        trace = StreamTrace(codec, epoch_s=p.epoch_s, settle_s=p.settle_s)
+    rss = RssWatch({"run": os.getpid()})
     children: list[Child] = []
     in_server = bus is None  # our own bus server records: no recording client in this process
     ecu: Child | None = None
@@ -230,7 +237,7 @@ def run_processes(
                             duration=cfg.duration,
                             mu=cfg.vehicle.road.mu,
                             esp=cfg.esp,
-                            truth=work / "truth.npz",
+                            truth=None if streaming else work / "truth.npz",
                             summary=work / "plant.json",
                             auth_key=cfg.auth_key,
                         ),
@@ -260,7 +267,8 @@ def run_processes(
                         children.append(ecu)
                         ecu.wait_line("espsim ecu ready")
                     start = time.monotonic()
-                    _supervise(cfg, children, plant, recorder)
+                    rss.pids.update((c.name, c.proc.pid) for c in children)
+                    _supervise(cfg, children, plant, recorder, rss)
                 wall = time.monotonic() - start
                 if ecu is not None:  # the ECU stops first, while the car is still on the bus
                     code = ecu.stop()
@@ -290,7 +298,7 @@ def run_processes(
         plant_summary = json.loads((work / "plant.json").read_text())
         ecu_json = work / "ecu.json"
         ecu_summary = json.loads(ecu_json.read_text()) if ecu_json.exists() else None
-        truth = TruthTrace.load(work / "truth.npz")
+        truth = None if streaming else TruthTrace.load(work / "truth.npz")
     result = RunResult(
         "realtime",
         trace,
@@ -302,6 +310,7 @@ def run_processes(
         bus=bus_stats,
         interrupted=signals.name,
         error=error,
+        rss_mb=rss.report(),
     )
     result.evaluation = evaluate(cfg, result)
     return result
@@ -318,14 +327,29 @@ def _start_server(children: list[Child], work: Path, recorded: Path) -> dict[str
     return {"interface": "socketcand", "channel": channel, "host": host, "port": int(port)}
 
 
+RSS_EVERY_S = 1.0
+"""s between two RSS samples of the run's processes."""
+
+
 def _supervise(
-    cfg: RunConfig, children: list[Child], plant: Child, recorder: Recorder | None
+    cfg: RunConfig,
+    children: list[Child],
+    plant: Child,
+    recorder: Recorder | None,
+    rss: RssWatch | None = None,
 ) -> None:
     """Until the plant says it is done; a child that dies, a plant that does not finish in
-    time or a recorder that cannot write the log any more is an error."""
+    time or a recorder that cannot write the log any more is an error. ``rss`` samples every
+    process's RSS at the start, every :data:`RSS_EVERY_S` and at the end."""
     done = plant.line_waiter("espsim plant done")
     deadline = time.monotonic() + cfg.duration + 60.0
+    next_sample = time.monotonic()
+    if rss is not None:
+        rss.sample(first=True)
     while not done.is_set():
+        if rss is not None and time.monotonic() >= next_sample:
+            rss.sample()
+            next_sample += RSS_EVERY_S
         for child in children:
             if child.proc.poll() is not None:
                 raise child.died()
@@ -337,6 +361,8 @@ def _supervise(
                 f"simulation within {cfg.duration + 60:g} s"
             )
         time.sleep(0.005)
+    if rss is not None:
+        rss.sample(last=True)
 
 
 def _final_stats(path: Path) -> dict[str, Any] | None:

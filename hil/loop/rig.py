@@ -31,6 +31,7 @@ from espsim.hil.bus.gateway import Gateway, Rule, Source
 from espsim.hil.fmi import EcuFmu
 from espsim.hil.loop.lockstep import LockstepRunner, Node, open_lockstep_bus, unique_channel
 from espsim.hil.report.recorder import Recorder
+from espsim.hil.report.stream import StreamTrace
 from espsim.hil.report.trace import Trace, TruthTrace
 from espsim.hil.scenarios.scenario import Scenario, load_scenario, on_road
 from espsim.plant.driver import DriverInput
@@ -241,7 +242,7 @@ class LockstepRig:
         bus: str = "inproc",
         channel: str | None = None,
         codec: Codec | None = None,
-        trace: Trace | None = None,
+        trace: Trace | StreamTrace | None = None,
         writer: can.Listener | None = None,
         record: bool = True,
         truth: bool = True,
@@ -251,7 +252,7 @@ class LockstepRig:
     ) -> None:
         self.setup = setup
         self.codec = codec or Codec()
-        self.trace = trace if trace is not None else Trace(self.codec)
+        self.trace: Trace | StreamTrace = trace if trace is not None else Trace(self.codec)
         self.channel = channel or unique_channel()
         self._buses: list[can.BusABC] = []
         plant_side = "plant" if gateway_rules is not None else ""

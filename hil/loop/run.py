@@ -9,10 +9,15 @@ from pathlib import Path
 from typing import Any
 
 from espsim.dbc.errors import ParameterError
-from espsim.dbc.limits import MAX_LOCKSTEP_DURATION_S, MIN_RUN_DURATION_S
+from espsim.dbc.limits import (
+    MAX_LOCKSTEP_DURATION_S,
+    MAX_TRACE_DURATION_S,
+    MIN_RUN_DURATION_S,
+)
 from espsim.hil.loop.interrupt import RunInterrupted, StopSignals
 from espsim.hil.loop.rig import LockstepRig, Setup
 from espsim.hil.report.recorder import close_log, open_log
+from espsim.hil.report.stream import StreamTrace
 from espsim.hil.report.trace import Trace, TruthTrace
 
 
@@ -55,7 +60,8 @@ class RunConfig(Setup):
 @dataclass
 class RunResult:
     mode: str
-    trace: Trace
+    trace: Trace | StreamTrace
+    """The whole trace, or the bounded one of a streaming scenario (``soak``)."""
     truth: TruthTrace | None
     plant: dict[str, Any]
     ecu: dict[str, Any] | None
@@ -70,23 +76,49 @@ class RunResult:
     """The signal that stopped the run early (``SIGTERM``, ...), None if none did."""
     error: str | None = None
     """What stopped the run or spoiled its output (the log could not be written), if so."""
+    rss_mb: dict[str, dict[str, float]] | None = None
+    """Real time: each process's RSS (``run``, ``bus``, ``plant``, ``ecu``) at the start and
+    the end of the scenario and at most, MB, and its growth, % (:class:`~.procfs.RssWatch`)."""
+
+
+def lockstep_limit(cfg: RunConfig) -> float:
+    """s: the longest lockstep run of ``cfg``'s scenario: for a streaming one
+    :data:`~dbc.limits.MAX_LOCKSTEP_DURATION_S`, for one that keeps its whole trace
+    :data:`~dbc.limits.MAX_TRACE_DURATION_S`."""
+    return MAX_LOCKSTEP_DURATION_S if cfg.scenario.kind.streaming else MAX_TRACE_DURATION_S
+
+
+def check_lockstep_duration(cfg: RunConfig, where: str = "duration_s") -> None:
+    """A lockstep duration outside its range is a :class:`ParameterError` (one line)."""
+    limit = lockstep_limit(cfg)
+    if MIN_RUN_DURATION_S <= cfg.duration <= limit:
+        return
+    why = (
+        f"; {cfg.scenario.name!r} keeps its whole trace in memory (a soak scenario streams, "
+        f"up to {MAX_LOCKSTEP_DURATION_S:g} s)"
+        if limit < MAX_LOCKSTEP_DURATION_S and cfg.duration > limit
+        else ""
+    )
+    raise ParameterError(
+        where,
+        "",
+        f"{cfg.duration!r} is outside {MIN_RUN_DURATION_S:g}–{limit:g} s of a lockstep run{why}",
+    )
 
 
 def run_lockstep(cfg: RunConfig, signals: StopSignals | None = None) -> RunResult:
     """Plant, ECU (unless ``esp`` is off) and a recorder in one process, stepped at 1 ms; at
-    most :data:`~dbc.limits.MAX_LOCKSTEP_DURATION_S` of simulated time (the trace is kept in
-    memory).
+    most :func:`lockstep_limit` of simulated time. A streaming scenario (``soak``) runs in
+    bounded memory (:func:`~espsim.hil.loop.streaming.run_streaming`).
 
     With ``signals`` (installed by the caller) a stop signal ends the run where it is; a log
     that cannot be written (a full disk) ends it at the next step. The result says which
     (:attr:`RunResult.interrupted`, :attr:`RunResult.error`)."""
-    if not MIN_RUN_DURATION_S <= cfg.duration <= MAX_LOCKSTEP_DURATION_S:
-        raise ParameterError(
-            "duration_s",
-            "",
-            f"{cfg.duration!r} is outside {MIN_RUN_DURATION_S:g}–{MAX_LOCKSTEP_DURATION_S:g} s "
-            "of a lockstep run",
-        )
+    check_lockstep_duration(cfg)
+    if cfg.scenario.kind.streaming:
+        from espsim.hil.loop.streaming import run_streaming
+
+        return run_streaming(cfg, signals)
     signals = signals or StopSignals()
     writer = open_log(cfg.log_path)
     error = None
@@ -128,8 +160,13 @@ def evaluate(cfg: RunConfig, result: RunResult) -> dict[str, Any]:
     """The scenario's metrics of ``result``. A run stopped early (a signal, a write failure)
     may be too short to evaluate (no steering yet, no IMU frame): then it has none (and no
     verdict); a complete run that cannot be evaluated is an error."""
+    trace = result.trace
+    if isinstance(trace, StreamTrace):
+        from espsim.hil.report.drift import drift_verdict
+
+        return drift_verdict(trace, cfg.scenario.params)
     try:
-        return cfg.scenario.evaluate(result.trace, result.truth, cfg.vehicle)
+        return cfg.scenario.evaluate(trace, result.truth, cfg.vehicle)
     except (ValueError, IndexError, ZeroDivisionError):
         if result.interrupted is None and result.error is None:
             raise

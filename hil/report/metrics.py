@@ -83,6 +83,9 @@ class RunReport(_RunReport, total=False):
     """The signal that stopped the run early (``SIGTERM``, ...)."""
     error: str
     """What failed: the log or the report could not be written (a full disk, ...)."""
+    rss_mb: dict[str, dict[str, float]]
+    """Real time: per process (``run``, ``bus``, ``plant``, ``ecu``) its RSS at the start
+    and the end of the scenario and at most (MB) and ``growth_pct`` (end against start)."""
 
 
 def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
@@ -131,6 +134,8 @@ def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
         "simulated_time_s": result.simulated_s,
         "real_time_factor": result.simulated_s / result.wall_s if result.wall_s > 0 else None,
     }
+    if result.rss_mb is not None:  # real time only: lockstep reports (and digests) stay
+        report["rss_mb"] = result.rss_mb
     if "authentication" in result.plant:  # only with authentication on: other digests stay
         report["authentication"] = result.plant["authentication"]
     return report

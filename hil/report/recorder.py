@@ -12,6 +12,7 @@ from typing import Any
 import can
 
 from espsim.dbc.errors import EspsimError
+from espsim.hil.report.stream import StreamTrace
 from espsim.hil.report.trace import Trace
 
 
@@ -41,7 +42,9 @@ class Recorder:
     the trace goes on and :attr:`write_error` says what happened, for the run to stop on.
     """
 
-    def __init__(self, bus: can.BusABC, trace: Trace, writer: can.Listener | None = None) -> None:
+    def __init__(
+        self, bus: can.BusABC, trace: Trace | StreamTrace, writer: can.Listener | None = None
+    ) -> None:
         self.bus = bus
         self.trace = trace
         self.writer = writer
@@ -94,7 +97,7 @@ class Recorder:
 
 @contextlib.contextmanager
 def recording(
-    config: dict[str, Any], trace: Trace, writer: can.Listener | None
+    config: dict[str, Any], trace: Trace | StreamTrace, writer: can.Listener | None
 ) -> Iterator[Recorder]:
     """A recorder on its own python-can bus (``config``) in a thread. On the way out the
     thread stops and the frames still in the bus are taken before the bus is shut down."""
@@ -115,7 +118,7 @@ def recording(
         bus.shutdown()
 
 
-def replay(path: Path, trace: Trace, writer: can.Listener | None) -> str | None:
+def replay(path: Path, trace: Trace | StreamTrace, writer: can.Listener | None) -> str | None:
     """A recording (candump log) into the trace and the user's log; a write failure of the
     user's log (returned) stops the writing, not the trace."""
     error = None

@@ -23,6 +23,9 @@ class Maneuver:
     driver: Callable[[Scenario, Vehicle], DriverInput]
     evaluate: Callable[[Scenario, Trace, TruthTrace | None, Vehicle], dict[str, Any]]
     description: str
+    streaming: bool = False
+    """Its runs stream (:class:`~espsim.hil.report.stream.StreamTrace`, bounded memory, up to
+    :data:`~espsim.dbc.limits.MAX_LOCKSTEP_DURATION_S`) instead of keeping a whole trace."""
 
 
 def entry_speed_mps(s: Scenario) -> float:

@@ -19,6 +19,7 @@ from espsim.hil.scenarios import evaluation, launch
 from espsim.hil.scenarios.braking import SPLIT_MU_BRAKING, STRAIGHT_BRAKING
 from espsim.hil.scenarios.kind import Maneuver, entry_speed_mps, road_mu
 from espsim.hil.scenarios.ramp_and_hold import RAMP_AND_HOLD
+from espsim.hil.scenarios.soak import SOAK
 from espsim.hil.scenarios.turn_braking import BRAKING_IN_TURN
 from espsim.plant.driver import (
     DriverInput,
@@ -266,6 +267,7 @@ MANEUVERS: dict[str, Maneuver] = {
     ),
     "braking-in-turn": BRAKING_IN_TURN,
     "ramp-and-hold": RAMP_AND_HOLD,
+    "soak": SOAK,
 }
 
 

@@ -91,6 +91,12 @@ class FaultInjector:
         self._rules.append(functools.partial(self._fault_rule, scheduled))
         return scheduled
 
+    def discard(self, scheduled: ScheduledFault) -> None:
+        """Take a fault (as :meth:`add` returned it) off the schedule, e.g. once it is over."""
+        index = self.faults.index(scheduled)
+        del self.faults[index]
+        del self._rules[index]
+
     def _frame_ids(self, fault: Fault) -> frozenset[int]:
         __tracebackhide__ = True
         if isinstance(fault, MessageFault):

@@ -10,7 +10,11 @@ from pathlib import Path
 import pytest
 
 from espsim.dbc.errors import ParameterError
-from espsim.dbc.limits import MAX_LOCKSTEP_DURATION_S, MAX_SCHEDULE_POINTS
+from espsim.dbc.limits import (
+    MAX_REALTIME_DURATION_S,
+    MAX_SCHEDULE_POINTS,
+    MAX_TRACE_DURATION_S,
+)
 from espsim.ecu.calibration import CALIBRATION_DIR, load_calibration
 from espsim.hil.cli import COMMANDS, build_parser, main
 from espsim.hil.commands.options import Range
@@ -109,15 +113,29 @@ def test_an_option_outside_its_range_is_a_usage_error(
     assert "is outside" in err and "Traceback" not in err
 
 
-def test_a_lockstep_run_longer_than_its_limit_is_refused_before_it_starts(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(
+    ("extra", "duration", "message"),
+    [
+        (
+            ["--lockstep"],
+            MAX_TRACE_DURATION_S + 1,
+            "--lockstep runs 'sine-with-dwell' (it keeps its whole trace) at most 600 s",
+        ),
+        ([], MAX_REALTIME_DURATION_S + 1, "a real-time run lasts at most 3600 s"),
+    ],
+)
+def test_a_run_longer_than_its_limit_is_refused_before_it_starts(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    extra: list[str],
+    duration: float,
+    message: str,
 ) -> None:
-    too_long = str(MAX_LOCKSTEP_DURATION_S + 1)
-    argv = ["run", "--lockstep", "--duration", too_long, "--out", str(tmp_path)]
+    argv = ["run", *extra, "--duration", str(duration), "--out", str(tmp_path)]
     assert main(argv) == 1
     err = capsys.readouterr().err
-    assert f"--duration: {float(too_long):g} s: --lockstep runs at most 600 s" in err
-    assert not (tmp_path / "sine-with-dwell.json").exists()
+    assert err.splitlines() == [f"espsim: error: --duration: {duration:g} s: {message}"]
+    assert not list(tmp_path.glob("*.json"))
 
 
 def test_the_series_library_refuses_a_series_without_runs() -> None:
