@@ -24,7 +24,9 @@ SEDAN_CAL = load_calibration("sedan")
 
 @pytest.mark.parametrize("name", available_scenarios())
 def test_every_scenario_runs_in_lockstep(name: str) -> None:
-    cfg = RunConfig(load_scenario(name), SEDAN, SEDAN_CAL, seed=3)
+    # the soak's first 40 s: no fault before its first cycle ends (tests/hil/test_soak.py)
+    duration = 40.0 if name == "soak" else None
+    cfg = RunConfig(load_scenario(name), SEDAN, SEDAN_CAL, seed=3, duration_s=duration)
     result = run_lockstep(cfg)
     report = metrics(cfg, result)
     assert report["metrics"], name

@@ -38,6 +38,7 @@ def test_a_soak_peak_rss_does_not_grow_with_its_duration(tmp_path: Path) -> None
     long_kb, long = _peak_rss_kb(600.0, tmp_path / "long")
     assert long["simulated_time_s"] == pytest.approx(600.0)
     assert long["metrics"]["faults_injected"] >= 1  # the long run did its work
+    print(f"peak RSS: 60 s {short_kb / 1024:.1f} MiB, 600 s {long_kb / 1024:.1f} MiB")
     assert long_kb <= 1.10 * short_kb, (short_kb, long_kb)
     assert (tmp_path / "long" / "soak.log").stat().st_size > 9 * (
         tmp_path / "short" / "soak.log"
