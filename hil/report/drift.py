@@ -13,15 +13,16 @@ The metrics (``espsim run --json`` → ``metrics``; "clean" samples: no fault ac
 - ``frames_lost_clean``, ``frames_rejected_clean`` (counter gaps and E2E rejections outside
   faults), ``frames_lost_in_faults``, ``frames_rejected_in_faults``, ``counter_wraps_min``
   (the fewest times a 4-bit alive counter went round, over the E2E messages);
-- ``dtcs_start``, ``dtcs_end`` (the ECU's stored DTC codes at its first Ready cycle and at the
-  end; lockstep), ``dtcs_active_end`` (test failed at the end), ``dtcs_unexplained`` (stored
-  codes that failed first or last outside every fault and its settling time), and
+- ``dtcs_start``, ``dtcs_end`` (the ECU's stored DTC codes at the end of the first driving
+  cycle, before any fault, and at the end; lockstep), ``dtcs_active_end`` (test failed at
+  the end), ``dtcs_unexplained`` (stored codes that failed first or last outside every fault
+  and its settling time), and
   ``active_dtcs_end`` (ESP_ActiveDTCs on the bus at the end), ``esp_state_end``.
 
 The verdict passes when the clean errors stay within their bounds, no error's RMS drifts by
-more than ``max_drift`` (+ 0.05 of its unit), no frame is lost or rejected outside faults, no
-DTC is active at the end or unexplained, the memory was empty at the start and the ESP ended
-Ready or intervening.
+more than ``max_drift`` (+ 0.05 of its unit), no frame is lost or rejected outside faults,
+every alive counter wrapped, no DTC is active at the end or unexplained, the memory was empty
+at the start and the ESP ended Ready or intervening (README "Long runs and soak").
 """
 
 from __future__ import annotations

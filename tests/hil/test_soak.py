@@ -196,3 +196,22 @@ def test_a_whole_trace_kind_keeps_its_limit_in_the_library() -> None:
     assert lockstep_limit(soak) == 28800.0
     with pytest.raises(ParameterError, match=r"outside 0\.05–28800 s of a lockstep run$"):
         run_lockstep(soak)
+
+
+def test_the_rss_watch_reports_start_end_and_growth_of_live_processes() -> None:
+    import os
+
+    from espsim.hil.loop.procfs import RssWatch, rss_mb
+
+    watch = RssWatch({"self": os.getpid(), "gone": 2**22 + 1})  # above pid_max's default
+    watch.sample(first=True)
+    ballast = bytearray(50_000_000)  # 50 MB, touched
+    ballast[::4096] = b"x" * len(ballast[::4096])
+    watch.sample(last=True)
+    report = watch.report()
+    assert set(report) == {"self"}
+    entry = report["self"]
+    assert entry["end"] - entry["start"] == pytest.approx(50.0, abs=5.0)
+    assert entry["max"] == entry["end"] and entry["growth_pct"] > 10.0
+    assert rss_mb(os.getpid()) == pytest.approx(entry["end"], abs=5.0)
+    del ballast
