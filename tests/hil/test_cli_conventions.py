@@ -53,11 +53,11 @@ def test_scenario_arguments_are_the_same_wherever_they_appear() -> None:
     assert set(series) == set(shared) - {"--scenario", "--duration"}
     for other in (plant, series):
         for option, action in other.items():
-            assert (action.default, action.type, action.metavar) == (
-                run[option].default,
-                run[option].type,
-                run[option].metavar,
-            )
+            assert (action.default, action.metavar) == (run[option].default, run[option].metavar)
+            if option != "--duration":  # run's is wider: a lockstep soak runs up to 8 h
+                assert action.type == run[option].type
+    assert str(run["--duration"].type) == "0.05–28800 s"
+    assert str(plant["--duration"].type) == "0.05–3600 s"
     assert run["--scenario"].default == DEFAULT_SCENARIO
     assert run["--vehicle"].default == DEFAULT_VEHICLE
     assert run["--seed"].default == DEFAULT_SEED
