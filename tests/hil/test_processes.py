@@ -101,6 +101,9 @@ def test_run_over_the_bus_server(tmp_path: Path) -> None:
     assert report["bus"]["dropped_clients"] == []
     channel = next(iter(report["bus"]["channels"].values()))
     assert channel["frames_in"] >= 4 * 250
+    assert set(report["rss_mb"]) == {"run", "bus", "plant", "ecu"}  # each process's RSS, MB
+    for rss in report["rss_mb"].values():
+        assert 10.0 < rss["start"] <= rss["max"] < 1000.0 and rss["end"] <= rss["max"]
     log = Path(report["log"])
     assert log.stat().st_size > 10_000
     with can.LogReader(str(log)) as reader:
