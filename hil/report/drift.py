@@ -7,8 +7,9 @@ The metrics (``espsim run --json`` → ``metrics``; "clean" samples: no fault ac
   changes, fault starts and ends), ``epochs`` (of ``epoch_s``);
 - per estimator error (``speed_error`` m/s: ESP_VehicleSpeed − true speed; ``yaw_rate_error``
   deg/s: IMU_YawRate − true yaw rate; ``side_slip_error`` deg: ESP_SideSlipAngle − true side
-  slip; lockstep only, the plant's truth): ``<error>_rms_first``, ``<error>_rms_last`` (the
-  first and last epochs with clean samples), ``<error>_max`` (clean) and
+  slip while the car is faster than 5 m/s, as the scenarios' metrics; lockstep only, the
+  plant's truth): ``<error>_rms_first``, ``<error>_rms_last`` (the first and last epochs
+  with clean samples), ``<error>_max`` (clean) and
   ``<error>_drift`` (last RMS / first RMS);
 - ``frames_lost_clean``, ``frames_rejected_clean`` (counter gaps and E2E rejections outside
   faults), ``frames_lost_in_faults``, ``frames_rejected_in_faults``, ``counter_wraps_min``

@@ -23,6 +23,7 @@ from espsim.dbc import Codec, Receiver
 from espsim.dbc.units import KPH_PER_MPS
 from espsim.hil.report.envelope import Envelope, Windows
 from espsim.hil.report.trace import receiver_counts
+from espsim.hil.scenarios.estimates import ESTIMATE_FROM_MPS
 
 RECORDED: dict[str, tuple[str, ...]] = {
     "SAS_SteeringAngle": ("SAS_SteeringWheelAngle",),
@@ -189,23 +190,28 @@ class StreamTrace:
 
     def _errors(self, name: str, t: np.ndarray, v: np.ndarray, clean: np.ndarray) -> None:
         cols = self.columns[name]
+        everywhere = np.ones(t.shape, dtype=bool)
         if name == "ESP_Status":
-            speed = (
-                v[:, cols.index("ESP_VehicleSpeed")] - v[:, cols.index("true_speed_kph")]
-            ) / KPH_PER_MPS
+            true_kph = v[:, cols.index("true_speed_kph")]
+            speed = (v[:, cols.index("ESP_VehicleSpeed")] - true_kph) / KPH_PER_MPS
             beta = v[:, cols.index("ESP_SideSlipAngle")] - v[:, cols.index("true_side_slip_deg")]
-            errors = [(0, speed), (2, beta)]
+            # side slip only where it is defined, as the scenarios' metrics judge it
+            # (espsim.hil.scenarios.estimates: faster than ESTIMATE_FROM_MPS)
+            moving = true_kph / KPH_PER_MPS > ESTIMATE_FROM_MPS
+            errors = [(0, speed, everywhere), (2, beta, moving)]
         elif name == "IMU_YawRateAccel":
             yaw = v[:, cols.index("IMU_YawRate")] - v[:, cols.index("true_yaw_rate_deg_s")]
-            errors = [(1, yaw)]
+            errors = [(1, yaw, everywhere)]
         else:
             return
         epoch = np.floor(t / self.epoch_s).astype(np.int64)
         for e in np.unique(epoch[clean]):
             sel = clean & (epoch == e)
             stats = self.epochs.setdefault(int(e), np.zeros((len(ERRORS), 3)))
-            for k, err in errors:
-                x = err[sel]
+            for k, err, where in errors:
+                x = err[sel & where]
+                if x.size == 0:
+                    continue
                 stats[k, 0] += x.size
                 stats[k, 1] += float(np.dot(x, x))
                 stats[k, 2] = max(stats[k, 2], float(np.abs(x).max()))

@@ -215,3 +215,23 @@ def test_the_rss_watch_reports_start_end_and_growth_of_live_processes() -> None:
     assert entry["max"] == entry["end"] and entry["growth_pct"] > 10.0
     assert rss_mb(os.getpid()) == pytest.approx(entry["end"], abs=5.0)
     del ballast
+
+
+def test_the_side_slip_error_counts_only_where_the_car_moves() -> None:
+    """As the scenarios' metrics judge it (faster than ESTIMATE_FROM_MPS): near standstill
+    the side slip atan(vy/vx) is not defined (the 8-hour soak's 51.4° came from a braking to
+    2 km/h); the speed error counts everywhere."""
+    from espsim.dbc import Codec
+    from espsim.hil.report.stream import StreamTrace
+
+    trace = StreamTrace(Codec(), truth=lambda: (0.0, 0.0, 0.0, 0.0, 0.0))
+    cols = trace.columns["ESP_Status"]
+    v = np.zeros((4, len(cols)))
+    v[:, cols.index("ESP_SideSlipAngle")] = -48.0
+    v[:, cols.index("true_side_slip_deg")] = 3.0
+    v[:, cols.index("true_speed_kph")] = [2.0, 10.0, 30.0, 80.0]  # 0.6, 2.8, 8.3, 22 m/s
+    v[:, cols.index("ESP_VehicleSpeed")] = v[:, cols.index("true_speed_kph")] + 3.6
+    trace._errors("ESP_Status", np.array([1.0, 2.0, 3.0, 4.0]), v, np.ones(4, dtype=bool))
+    stats = trace.epochs[0]
+    assert stats[2, 0] == 2 and stats[2, 2] == pytest.approx(51.0)
+    assert stats[0, 0] == 4 and stats[0, 2] == pytest.approx(1.0)
