@@ -12,7 +12,7 @@ binaries).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 from espsim.hil.fmi import FmiError
 from espsim.hil.fmi.fmu import INTEGER_RANGES, REAL_TYPES, Fmu, Variable
@@ -57,14 +57,12 @@ class Fmu3(Fmu):
         return fmu
 
     def _setter(self, kind: str) -> Callable[[Sequence[int], Sequence[object]], None]:
-        setter: Callable[[Sequence[int], Sequence[object]], None]
         setter = getattr(self._fmu, f"set{_access(kind)}")
-        return setter
+        return cast("Callable[[Sequence[int], Sequence[object]], None]", setter)
 
     def _getter(self, kind: str) -> Callable[[Sequence[int]], Sequence[Any]]:
-        getter: Callable[[Sequence[int]], Sequence[Any]]
         getter = getattr(self._fmu, f"get{_access(kind)}")
-        return getter
+        return cast("Callable[[Sequence[int]], Sequence[Any]]", getter)
 
     def initialize(self, start_s: float, parameters: Mapping[Variable, object]) -> None:
         for var, value in parameters.items():

@@ -181,7 +181,7 @@ class SignalFault(MessageFault):
     def __post_init__(self) -> None:
         super().__post_init__()
         self._text("signal", self.signal)
-        if self.counter not in ("continue", "freeze"):
+        if str(self.counter) not in ("continue", "freeze"):  # a value from a file
             self._bad("counter", self.counter, "must be 'continue' or 'freeze'")
 
 
