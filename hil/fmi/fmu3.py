@@ -57,12 +57,15 @@ class Fmu3(Fmu):
         return fmu
 
     def _setter(self, kind: str) -> Callable[[Sequence[int], Sequence[object]], None]:
-        setter = getattr(self._fmu, f"set{_access(kind)}")
-        return cast("Callable[[Sequence[int], Sequence[object]], None]", setter)
+        return cast(
+            "Callable[[Sequence[int], Sequence[object]], None]",
+            getattr(self._fmu, f"set{_access(kind)}"),
+        )
 
     def _getter(self, kind: str) -> Callable[[Sequence[int]], Sequence[Any]]:
-        getter = getattr(self._fmu, f"get{_access(kind)}")
-        return cast("Callable[[Sequence[int]], Sequence[Any]]", getter)
+        return cast(
+            "Callable[[Sequence[int]], Sequence[Any]]", getattr(self._fmu, f"get{_access(kind)}")
+        )
 
     def initialize(self, start_s: float, parameters: Mapping[Variable, object]) -> None:
         for var, value in parameters.items():
