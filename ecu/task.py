@@ -9,6 +9,15 @@ previous cycle's start: a task synced to a frame that was stalled (a stopped pro
 scheduler) starts its next cycle on the first frame it takes, on time for the grid, but the
 gap since its last cycle shows the cycles that never ran (``missed_cycles``).
 
+In lockstep (:class:`~espsim.hil.loop.lockstep.LockstepRunner` sets
+:attr:`PeriodicTask.virtual_cost_s`) the monitor reports the cycle's cost in virtual time
+instead: the stepped clock stands still while a node computes, so the same seed gives the same
+``ESP_Monitor`` frames, byte for byte, and only the virtual schedule (never the wall clock)
+counts deadline overruns. The measured
+wall-clock cost still goes to :attr:`PeriodicTask.cycle_times` and the summary (``cycle_ms``,
+``wall_overruns``). Compute times are kept in a fixed-size histogram (:class:`CycleTimes`): a
+run of any length holds the same few kilobytes.
+
 Shared by espsim's ECU node (:class:`espsim.ecu.node.EcuNode`) and the FMU ECU node
 (:class:`espsim.hil.fmi.node.FmuEcuNode`): a subclass implements :meth:`PeriodicTask.run_cycle`
 and calls :meth:`PeriodicTask.cycle_done` at its end.
@@ -17,6 +26,7 @@ and calls :meth:`PeriodicTask.cycle_done` at its end.
 from __future__ import annotations
 
 import logging
+import math
 
 import can
 
@@ -31,6 +41,96 @@ SYNC_MIN_GAP = 0.5
 """With ``sync_on``: a sync frame starts a cycle only this many periods after the last one."""
 SYNC_FALLBACK = 1.2
 """With ``sync_on``: without a sync frame, the next cycle runs this many periods later."""
+
+
+HISTOGRAM_MIN_S = 1e-7
+"""The smallest compute time :class:`CycleTimes` tells apart (0.1 µs); shorter ones share its
+first bin."""
+HISTOGRAM_MAX_S = 10.0
+"""Compute times from here up share the last bin (their exact maximum is still kept)."""
+HISTOGRAM_STEP = 0.01
+"""Relative bin width: a percentile is within 1 % of the exact nearest-rank value."""
+_BIN_LOG = math.log1p(HISTOGRAM_STEP)
+HISTOGRAM_BINS = int(math.log(HISTOGRAM_MAX_S / HISTOGRAM_MIN_S) / _BIN_LOG) + 2
+
+
+class CycleTimes:
+    """Compute times (s) in bounded memory: count, sum, exact min, max and last, and a
+    log-spaced histogram (:data:`HISTOGRAM_BINS` bins, 1 % wide) for the percentiles. Two of
+    them merge (:meth:`merge`), so runs can be pooled."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.total_s = 0.0
+        self.min_s = math.inf
+        self.max_s = 0.0
+        self.last_s = 0.0
+        self.bins: list[int] = [0] * HISTOGRAM_BINS
+
+    def add(self, seconds: float) -> None:
+        """Record one compute time (s)."""
+        self.count += 1
+        self.total_s += seconds
+        self.last_s = seconds
+        if seconds < self.min_s:
+            self.min_s = seconds
+        if seconds > self.max_s:
+            self.max_s = seconds
+        self.bins[_bin(seconds)] += 1
+
+    def merge(self, other: CycleTimes) -> None:
+        """Add ``other``'s times to these (``last_s`` becomes ``other``'s if it has any)."""
+        if other.count == 0:
+            return
+        self.count += other.count
+        self.total_s += other.total_s
+        self.min_s = min(self.min_s, other.min_s)
+        self.max_s = max(self.max_s, other.max_s)
+        self.last_s = other.last_s
+        bins = self.bins
+        for i, n in enumerate(other.bins):
+            if n:
+                bins[i] += n
+
+    def quantile(self, q: float) -> float | None:
+        """The nearest-rank ``q`` quantile (0 ≤ q ≤ 1) in s: the value of rank ``int(q·n)``
+        (0-based) as a sorted list would give it, to within half a bin (0.5 %), clamped to the
+        exact min and max (the first and last bins: those); None without times."""
+        n = self.count
+        if n == 0:
+            return None
+        rank = min(n - 1, int(q * n))
+        seen = 0
+        for i, k in enumerate(self.bins):
+            seen += k
+            if seen > rank:
+                if i == 0:  # below HISTOGRAM_MIN_S
+                    return self.min_s
+                if i == HISTOGRAM_BINS - 1:  # HISTOGRAM_MAX_S and beyond
+                    return self.max_s
+                value = HISTOGRAM_MIN_S * math.exp((i - 0.5) * _BIN_LOG)  # the bin's middle
+                return min(max(value, self.min_s), self.max_s)
+        return self.max_s  # not reached: the bins hold n times
+
+    def summary_ms(self) -> dict[str, float | None]:
+        """``median``, ``p99`` and ``max`` in ms (None without times): the report's
+        ``cycle_ms``."""
+        median, p99 = self.quantile(0.5), self.quantile(0.99)
+        return {
+            "median": None if median is None else median * 1000,
+            "p99": None if p99 is None else p99 * 1000,
+            "max": self.max_s * 1000 if self.count else None,
+        }
+
+
+def _bin(seconds: float) -> int:
+    """The histogram bin of a compute time: bin i ≥ 1 holds
+    [MIN·(1+STEP)^(i−1), MIN·(1+STEP)^i); bin 0 everything below MIN."""
+    if not seconds >= HISTOGRAM_MIN_S:  # also NaN
+        return 0
+    if seconds >= HISTOGRAM_MAX_S:  # also inf
+        return HISTOGRAM_BINS - 1
+    return min(int(math.log(seconds / HISTOGRAM_MIN_S) / _BIN_LOG) + 1, HISTOGRAM_BINS - 1)
 
 
 class PeriodicTask:
@@ -54,7 +154,18 @@ class PeriodicTask:
         self.what = what
         self.cycles = 0
         self.overruns = 0
-        self.cycle_times_s: list[float] = []
+        """Deadline overruns: on the bus (``ESPMon_OverrunCount``) and in the summary."""
+        self.cycle_times = CycleTimes()
+        """Every cycle's measured (wall-clock) compute time, s."""
+        self.wall_overruns = 0
+        """Cycles whose measured compute time exceeded the period. In real time each is also a
+        deadline overrun; in lockstep (:attr:`virtual_cost_s` set) it is not: the wall clock
+        is not the task's clock there."""
+        self.virtual_cost_s: float | None = None
+        """None: the monitor reports the measured compute time (real time). A number: each
+        cycle costs this much virtual time instead (lockstep: 0, the stepped clock stands still
+        while a node computes); a cost above the period is a deadline overrun, in virtual time."""
+        self._last_cost_s = 0.0
         self.sent: dict[str, int] = {}
         self.send_errors = 0
         self.fault: str | None = None
@@ -167,16 +278,21 @@ class PeriodicTask:
         self.sent[name] = self.sent.get(name, 0) + 1
 
     def cycle_done(self, now: float, elapsed: float) -> None:
-        """Record a cycle that took ``elapsed`` s of compute time."""
+        """Record a cycle that took ``elapsed`` s of (measured, wall-clock) compute time."""
         self.cycles += 1
-        self.cycle_times_s.append(elapsed)
-        self._max_since_monitor = max(self._max_since_monitor, elapsed)
+        self.cycle_times.add(elapsed)
         if elapsed > self.period_s:
-            self._count_overrun(now, 1, f"took {elapsed * 1000:.2f} ms")
+            self.wall_overruns += 1
+        cost = elapsed if self.virtual_cost_s is None else self.virtual_cost_s
+        self._last_cost_s = cost
+        self._max_since_monitor = max(self._max_since_monitor, cost)
+        if cost > self.period_s:
+            self._count_overrun(now, 1, f"took {cost * 1000:.2f} ms")
 
     def monitor_values(self) -> dict[str, float]:
-        """The ``ESP_Monitor`` signals since the last call (which starts a new interval)."""
-        last = self.cycle_times_s[-1] * 1000 if self.cycle_times_s else 0.0
+        """The ``ESP_Monitor`` signals since the last call (which starts a new interval): the
+        measured compute time, or in lockstep the virtual one (:attr:`virtual_cost_s`)."""
+        last = self._last_cost_s * 1000 if self.cycles else 0.0
         values: dict[str, float] = {
             "ESPMon_Overrun": int(self._overrun_flag),
             "ESPMon_OverrunCount": min(self.overruns, 65535),
@@ -188,23 +304,16 @@ class PeriodicTask:
         return values
 
     def timing_summary(self) -> dict[str, object]:
-        """Cycles, deadline overruns and compute-time percentiles (ms) for reports."""
-        times = sorted(self.cycle_times_s)
-        n = len(times)
-
-        def pct(q: float) -> float | None:
-            return times[min(n - 1, int(q * n))] * 1000 if n else None
-
+        """Cycles, deadline overruns and the measured compute-time percentiles (ms, to within
+        1 %; the max exact) for reports; ``wall_overruns``: cycles whose measured compute time
+        exceeded the period (in lockstep not deadline overruns)."""
         return {
             "cycles": self.cycles,
             "deadline_overruns": self.overruns,
             "missed_cycles": self.missed_cycles,
             "longest_gap_ms": self.longest_gap_s * 1000,
-            "cycle_ms": {
-                "median": pct(0.5),
-                "p99": pct(0.99),
-                "max": times[-1] * 1000 if n else None,
-            },
+            "cycle_ms": self.cycle_times.summary_ms(),
+            "wall_overruns": self.wall_overruns,
         }
 
     def _count_overrun(self, now: float, count: int, why: str) -> None:

@@ -33,8 +33,9 @@ def calibration_for(kind: EstimatorKind) -> Calibration:
 
 
 def run_once(kind: EstimatorKind, seconds: float = 6.0) -> dict[str, Any]:
-    """One lockstep run: every cycle's compute time (s), the run's wall time (s), and the
-    side-slip estimation error against the plant's truth (rms and max, deg; max |β|, deg)."""
+    """One lockstep run: the cycles' compute times (s, a histogram), the run's wall time (s),
+    and the side-slip estimation error against the plant's truth (rms and max, deg; max |β|,
+    deg)."""
     import math
 
     cal = calibration_for(kind)
@@ -58,7 +59,7 @@ def run_once(kind: EstimatorKind, seconds: float = 6.0) -> dict[str, Any]:
         LockstepRunner([plant, ecu]).run(seconds)
         wall = time.perf_counter() - start
     return {
-        "cycles_s": ecu.cycle_times_s,
+        "cycles_s": ecu.cycle_times,
         "wall_s": wall,
         "beta_error_rms_deg": math.sqrt(sum(e * e for e in errors) / len(errors)),
         "beta_error_max_deg": max(abs(e) for e in errors),
@@ -67,7 +68,8 @@ def run_once(kind: EstimatorKind, seconds: float = 6.0) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from espsim.hil.bench.stats import stats
+    from espsim.ecu.task import CycleTimes
+    from espsim.hil.bench.stats import histogram_stats
 
     parser = argparse.ArgumentParser(
         prog="python -m espsim.hil.bench.ecu_compute", description=__doc__
@@ -84,7 +86,10 @@ def main(argv: list[str] | None = None) -> int:
     for kind in kinds:
         runs = [run_once(kind) for _ in range(args.repeat)]
         errors[kind] = runs[0]  # the runs are deterministic: the same error every time
-        times = stats([t for r in runs for t in r["cycles_s"]], 1000.0)
+        pooled = CycleTimes()
+        for r in runs:
+            pooled.merge(r["cycles_s"])
+        times = histogram_stats(pooled, 1000.0)
         factor = statistics.median(6.0 / r["wall_s"] for r in runs)
         print(
             f"{kind:<12} {times['n']:>7} {times['median']:>10.3f} {times['p99']:>8.3f} "

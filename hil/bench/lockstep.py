@@ -21,8 +21,9 @@ from espsim.dbc import Codec
 from espsim.dbc.pure_python import ENVIRONMENT_VARIABLE, build_info
 from espsim.ecu.calibration import load_calibration
 from espsim.ecu.esp import EspFunction, EspInputs, InputHealth
+from espsim.ecu.task import CycleTimes
 from espsim.hil.bench.report import CompiledComparison, LockstepReport, PurePythonLockstep
-from espsim.hil.bench.stats import Stats, stats
+from espsim.hil.bench.stats import Stats, histogram_stats, stats
 from espsim.hil.loop.lockstep import virtual_buses
 from espsim.hil.loop.processes import ESPSIM_COMMAND
 from espsim.hil.loop.rig import DEFAULT_ECU
@@ -121,19 +122,21 @@ def direct_loop(seconds: float = 6.0) -> float:
     return seconds / (time.perf_counter() - start)
 
 
-def _lockstep_runs(cfg: RunConfig, repeats: int) -> tuple[list[float], list[float], list[float]]:
+def _lockstep_runs(cfg: RunConfig, repeats: int) -> tuple[list[float], list[float], CycleTimes]:
     """``repeats`` lockstep runs after one warm-up run: real-time factors of the loop, factors
-    with set-up and evaluation, and every ECU cycle's compute time (s). (A process's first run
-    is ≈ 25 % slower: caches, first calls; it is what ``espsim run --lockstep`` reports.)"""
+    with set-up and evaluation, and the ECU cycles' compute times (s, pooled). (A process's
+    first run is ≈ 25 % slower: caches, first calls; it is what ``espsim run --lockstep``
+    reports.)"""
     run_lockstep(cfg)
-    factors, end_to_end, cycles = [], [], []
+    factors, end_to_end, cycles = [], [], CycleTimes()
     for _ in range(repeats):
         start = time.perf_counter()
         result = run_lockstep(cfg)
         total = time.perf_counter() - start
         factors.append(result.simulated_s / result.wall_s)
         end_to_end.append(result.simulated_s / total)
-        cycles.extend(result.ecu_cycle_times_s)
+        if result.ecu_cycle_times is not None:
+            cycles.merge(result.ecu_cycle_times)
     return factors, end_to_end, cycles
 
 
@@ -173,8 +176,8 @@ def lockstep(repeats: int, ecu: str = DEFAULT_ECU) -> LockstepReport:
         "real_time_factor_inproc_filterpy_kf": stats(filterpy_factors),
         "real_time_factor_direct_calls": stats(direct),
         "bus_cost_ratio": statistics.median(direct) / _median(inproc),
-        "ecu_cycle_ms": stats(cycles, 1000.0),
-        "ecu_cycle_ms_filterpy_kf": stats(filterpy_cycles, 1000.0),
+        "ecu_cycle_ms": histogram_stats(cycles, 1000.0),
+        "ecu_cycle_ms_filterpy_kf": histogram_stats(filterpy_cycles, 1000.0),
         **compiled,
         "breakdown_s_per_simulated_s": time_split,
         "breakdown_build": split_build,
@@ -192,7 +195,7 @@ def pure_python_lockstep(repeats: int) -> PurePythonLockstep:
     factors, _, cycles = _lockstep_runs(_swd_config("inproc"), repeats)
     return {
         "real_time_factor_inproc": stats(factors),
-        "ecu_cycle_ms": stats(cycles, 1000.0),
+        "ecu_cycle_ms": histogram_stats(cycles, 1000.0),
         "breakdown_s_per_simulated_s": breakdown(),
     }
 

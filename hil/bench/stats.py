@@ -5,7 +5,10 @@ from __future__ import annotations
 import math
 import statistics
 from collections.abc import Sequence
-from typing import TypedDict
+from typing import TYPE_CHECKING, TypedDict
+
+if TYPE_CHECKING:
+    from espsim.ecu.task import CycleTimes
 
 
 class Stats(TypedDict):
@@ -28,4 +31,18 @@ def stats(values: Sequence[float], scale: float = 1.0) -> Stats:
         "p99": p99 * scale,
         "max": ordered[-1] * scale,
         "n": len(ordered),
+    }
+
+
+def histogram_stats(times: CycleTimes, scale: float = 1.0) -> Stats:
+    """:func:`stats` of compute times kept as a histogram (the ECU task's, bounded): median and
+    p99 to within its 1 % bins, max exact."""
+    median, p99 = times.quantile(0.5), times.quantile(0.99)
+    if median is None or p99 is None:
+        return {"median": None, "p99": None, "max": None, "n": 0}
+    return {
+        "median": median * scale,
+        "p99": p99 * scale,
+        "max": times.max_s * scale,
+        "n": times.count,
     }

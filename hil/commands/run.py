@@ -303,6 +303,12 @@ def print_summary(report: RunReport) -> None:
                 if ecu.get("missed_cycles")
                 else ""
             )
+            + (
+                f", {ecu['wall_overruns']} over the period on the wall clock (virtual time "
+                "counts in lockstep)"
+                if report["mode"] == "lockstep" and ecu.get("wall_overruns")
+                else ""
+            )
             + "\n"
         )
     if ecu["dtcs"]:

@@ -2,7 +2,24 @@
 
 Every frame still goes through the codec and python-can's ``virtual`` bus. At each tick the
 nodes are polled in order (the plant first, then the ECU, then anything else), so a run is
-deterministic: the same inputs and seeds give the same frames.
+deterministic: the same inputs and seeds give the same frames. An ECU task among the nodes
+(:class:`~espsim.ecu.task.PeriodicTask`) reports its compute time in virtual time
+(:data:`LOCKSTEP_CYCLE_COST_S`), so its ``ESP_Monitor`` frames are the same in every run too;
+what a cycle took on the wall clock goes to its summary only.
+
+The cyclic garbage collector is the runner's own while it runs: it is off, and the runner
+collects the young generations itself between two ticks, every :data:`GC_EVERY_TICKS`. With
+the interpreter's collector on, a run had one long cycle at the same simulated time in every
+run (issue 20: t = 75.7 s of the sine with dwell, 11–22 ms, counted as a deadline overrun):
+the first collection of the middle generation after the start, about 70 s in (each young
+collection came every 10 000 allocations, the middle one every 10th), ran inside the ECU's
+cycle and traversed every object made since the run started and still alive: the recorder's
+queued frames, some 55 000 ``can.Message`` objects and their tuples by then (measured: 97 ms
+at t = 71.5 s pure Python, 149–320 ms at 69.6–73.9 s compiled, on a loaded machine; where it
+falls moves with anything that allocates). Collected every second, the young generations never
+hold more than a second's objects (0.3–0.5 ms a pass), and no pass falls inside a node's poll.
+(``gc.freeze()``, which the runner used to call once and never undo, is gone: nothing is
+frozen.)
 """
 
 from __future__ import annotations
@@ -16,12 +33,18 @@ from typing import Protocol
 
 import can
 
+from espsim.ecu.task import PeriodicTask
 from espsim.hil.loop.clock import SteppedClock
 
 _channels = itertools.count()
-YOUNG_COLLECTION_THRESHOLD = 10_000
-"""Allocations between two young-generation collections while a lockstep loop runs (the
-interpreter's default is 700); the old threshold is restored afterwards."""
+GC_EVERY_TICKS = 1000
+"""Ticks between two collections of the young generations (``gc.collect(1)``) while a lockstep
+loop runs (1 s of simulated time at 1 ms): the interpreter's own collector is off meanwhile and
+on again afterwards. The old generation is not collected during a run (the loop makes no
+cyclic garbage: each pass of a 90 s run collected 0 objects)."""
+LOCKSTEP_CYCLE_COST_S = 0.0
+"""The compute time (s) an ECU task reports per cycle in lockstep: virtual time, which stands
+still while a node computes."""
 
 
 class Node(Protocol):
@@ -65,12 +88,19 @@ def open_lockstep_bus(channel: str, kind: str = "virtual") -> can.BusABC:
 
 
 class LockstepRunner:
-    """Polls ``nodes`` at every tick of a :class:`SteppedClock` (default 1 ms)."""
+    """Polls ``nodes`` at every tick of a :class:`SteppedClock` (default 1 ms); an ECU task
+    among them reports virtual compute time (:data:`LOCKSTEP_CYCLE_COST_S`) unless it was given
+    another ``virtual_cost_s``."""
 
     def __init__(self, nodes: Sequence[Node], clock: SteppedClock | None = None) -> None:
         self.nodes = list(nodes)
         self.clock = clock or SteppedClock()
-        self._frozen = False
+        for node in self.nodes:
+            if isinstance(node, PeriodicTask) and node.virtual_cost_s is None:
+                node.virtual_cost_s = LOCKSTEP_CYCLE_COST_S
+        self._started = False
+        self._ticks = 0
+        """Ticks run so far (over every call of :meth:`run`): when to collect."""
 
     def run(
         self,
@@ -81,15 +111,12 @@ class LockstepRunner:
         """Run ``duration_s`` simulated seconds (or until ``until(now)``); returns the end time."""
         clock = self.clock
         ticks = round(duration_s / clock.tick_s)
-        if not self._frozen:  # once: a test that runs 1 ms at a time must not collect each time
-            gc.collect()
-            gc.freeze()  # the collector then skips everything made before the run: no long pauses
-            self._frozen = True
+        if not self._started:  # once: what was made before the clock starts, to the old generation
+            gc.collect(1)
+            self._started = True
         now = clock.now()
-        threshold = gc.get_threshold()
-        # the loop makes and drops small tuples by the million: collect the young generation
-        # every YOUNG_COLLECTION_THRESHOLD allocations instead of 700 (0.9 % of its time)
-        gc.set_threshold(max(threshold[0], YOUNG_COLLECTION_THRESHOLD), *threshold[1:])
+        enabled = gc.isenabled()
+        gc.disable()
         try:
             for node in self.nodes:
                 node.poll(now)
@@ -99,8 +126,12 @@ class LockstepRunner:
                     node.poll(now)
                 if on_tick is not None:
                     on_tick(now)
+                self._ticks += 1
+                if self._ticks % GC_EVERY_TICKS == 0:
+                    gc.collect(1)  # between two ticks, never inside a node's poll
                 if until is not None and until(now):
                     break
         finally:
-            gc.set_threshold(*threshold)
+            if enabled:
+                gc.enable()
         return now

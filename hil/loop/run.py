@@ -10,6 +10,7 @@ from typing import Any
 
 from espsim.dbc.errors import ParameterError
 from espsim.dbc.limits import MAX_LOCKSTEP_DURATION_S, MIN_RUN_DURATION_S
+from espsim.ecu.task import CycleTimes
 from espsim.hil.loop.interrupt import RunInterrupted, StopSignals
 from espsim.hil.loop.rig import LockstepRig, Setup
 from espsim.hil.report.recorder import close_log, open_log
@@ -64,8 +65,8 @@ class RunResult:
     evaluation: dict[str, Any] = field(default_factory=dict)
     bus: dict[str, Any] | None = None
     """The bus server's counts (process runs on the built-in server)."""
-    ecu_cycle_times_s: list[float] = field(default_factory=list)
-    """Every ECU cycle's compute time (lockstep runs)."""
+    ecu_cycle_times: CycleTimes | None = None
+    """The ECU cycles' measured compute times (lockstep runs; bounded, a histogram)."""
     interrupted: str | None = None
     """The signal that stopped the run early (``SIGTERM``, ...), None if none did."""
     error: str | None = None
@@ -116,7 +117,7 @@ def run_lockstep(cfg: RunConfig, signals: StopSignals | None = None) -> RunResul
         rig.ecu.summary(),
         wall,
         rig.sim.t,
-        ecu_cycle_times_s=list(rig.ecu.cycle_times_s),
+        ecu_cycle_times=rig.ecu.cycle_times,
         interrupted=signals.name,
         error=None if error is None else f"{cfg.log_path}: {error}",
     )

@@ -41,10 +41,14 @@ class _EcuReport(TypedDict):
 
 class EcuReport(_EcuReport, total=False):
     """The ECU's timing, DTCs and fault; with an espsim ECU also the cycles that never ran (a
-    stalled process: ``missed_cycles``) and the longest time between two cycle starts (ms)."""
+    stalled process: ``missed_cycles``), the longest time between two cycle starts (ms) and the
+    cycles whose measured compute time exceeded the period (``wall_overruns``). ``cycle_ms`` is
+    the measured (wall-clock) compute time; in lockstep ``ESP_Monitor`` and
+    ``deadline_overruns`` are in virtual time, so the measured cost is only here."""
 
     missed_cycles: int
     longest_gap_ms: float
+    wall_overruns: int
 
 
 class _RunReport(TypedDict):
@@ -109,6 +113,8 @@ def metrics(cfg: RunConfig, result: RunResult) -> RunReport:
     if "missed_cycles" in ecu:
         ecu_report["missed_cycles"] = ecu["missed_cycles"]
         ecu_report["longest_gap_ms"] = ecu["longest_gap_ms"]
+    if "wall_overruns" in ecu:
+        ecu_report["wall_overruns"] = ecu["wall_overruns"]
     evaluation = dict(result.evaluation)
     verdict = evaluation.pop("verdict", None)
     report: RunReport = {

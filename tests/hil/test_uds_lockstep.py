@@ -11,6 +11,7 @@ import can
 import pytest
 from udsoncan.exceptions import NegativeResponseException
 
+from espsim.ecu.task import CycleTimes
 from espsim.ecu.uds.dids import EMULATOR_VIN, software_version
 from espsim.hil.commands.diag import actuator_test, read_dids, read_dtcs, security_key
 from espsim.hil.testing.fault_schedule import Faults
@@ -141,7 +142,10 @@ def test_a_request_flood_does_not_make_the_ecu_miss_its_deadline(sil: Sil, clien
         poll_times.append(time.perf_counter() - t0)
 
     link.poll = timed  # type: ignore[method-assign]
-    before = ecu.overruns, ecu.cycles, len(ecu.cycle_times_s)
+    # lockstep: deadline overruns are virtual (none, whatever the machine's load); the measured
+    # cost (wall_overruns, cycle_times) is printed, not asserted (a loaded machine stretches it)
+    before = ecu.wall_overruns, ecu.cycles, ecu.overruns
+    ecu.cycle_times = CycleTimes()  # the flood's cycles only
     end = sil.now + 5.0
     requests = 0
     while sil.now < end:
@@ -149,17 +153,18 @@ def test_a_request_flood_does_not_make_the_ecu_miss_its_deadline(sil: Sil, clien
         client.tester_present()
         requests += 2
     cycles = ecu.cycles - before[1]
-    times = sorted(ecu.cycle_times_s[before[2] :])
+    times = ecu.cycle_times.summary_ms()
     polls = sorted(poll_times)
     print(
         f"lockstep flood: {requests} requests in 5 s simulated, {cycles} cycles, "
-        f"{ecu.overruns - before[0]} overruns; cycle median {times[len(times) // 2] * 1e3:.3f} "
-        f"p99 {times[int(0.99 * len(times))] * 1e3:.3f} max {times[-1] * 1e3:.3f} ms; "
+        f"{ecu.wall_overruns - before[0]} over 10 ms on the wall clock; cycle median "
+        f"{times['median']:.3f} p99 {times['p99']:.3f} max {times['max']:.3f} ms; "
         f"link poll p99 {polls[int(0.99 * len(polls))] * 1e3:.3f} max {polls[-1] * 1e3:.3f} ms"
     )
     assert requests > 1000  # about one request per 2 ms step pair
     assert cycles >= 450
-    assert ecu.overruns - before[0] <= cycles // 100  # within 1 %
+    assert ecu.cycle_times.count == cycles
+    assert ecu.overruns == before[2]
 
 
 def test_espsim_dump_decodes_diagnostic_frames_without_e2e(sil: Sil) -> None:

@@ -282,18 +282,53 @@ def test_the_ecu_takes_the_master_cylinder_pressure_and_controls_only_what_it_br
         assert out.targets_bar == (0.0,) * 4
 
 
-def test_the_lockstep_loop_restores_the_collector_threshold() -> None:
+def test_the_lockstep_loop_owns_the_collector_while_it_runs() -> None:
+    """Off during a run (the runner collects the young generations between ticks, every
+    GC_EVERY_TICKS), on again afterwards; nothing is left frozen."""
     import gc
 
-    from espsim.hil.loop.lockstep import YOUNG_COLLECTION_THRESHOLD
+    from espsim.hil.loop.lockstep import GC_EVERY_TICKS
 
-    seen: list[int] = []
+    seen: list[bool] = []
+    passes: list[tuple[int, int]] = []
+    inside: list[int] = []
+    kept: list[dict[str, int]] = []  # what a recorder keeps: objects the collector traverses
+    polling = False
 
     class Probe:
         def poll(self, now: float) -> None:
-            seen.append(gc.get_threshold()[0])
+            nonlocal polling
+            polling = True
+            seen.append(gc.isenabled())
+            kept.extend({"k": k} for k in range(30))  # 30 000 in 1000 ticks: passes due
+            polling = False
 
-    before = gc.get_threshold()
-    LockstepRunner([Probe()]).run(0.005)
-    assert gc.get_threshold() == before
-    assert seen and all(t == max(before[0], YOUNG_COLLECTION_THRESHOLD) for t in seen)
+    def on_gc(phase: str, info: dict[str, int]) -> None:
+        if phase != "start":
+            return
+        if polling:
+            inside.append(info["generation"])
+        if not gc.isenabled():  # not the interpreter's own passes
+            passes.append((info["generation"], len(seen)))
+
+    assert gc.isenabled()
+    frozen = gc.get_freeze_count()
+    runner = LockstepRunner([Probe()])
+    gc.callbacks.append(on_gc)
+    try:
+        runner.run(0.5 * GC_EVERY_TICKS * 0.001)
+        runner.run(0.5 * GC_EVERY_TICKS * 0.001)  # the count goes on across calls
+    finally:
+        gc.callbacks.remove(on_gc)
+    assert gc.isenabled()
+    assert gc.get_freeze_count() == frozen
+    assert seen and not any(seen)
+    assert inside == []  # never inside a node's poll (the t = 75.7 s cycle, issue 20)
+    half = GC_EVERY_TICKS // 2  # each call: one poll at its start time, then its ticks
+    assert passes == [(1, 1 + half + 1 + half)]  # after GC_EVERY_TICKS ticks, between two
+    gc.disable()
+    try:  # a collector that was off stays off
+        runner.run(0.005)
+        assert not gc.isenabled()
+    finally:
+        gc.enable()

@@ -113,6 +113,7 @@ def digest(scenario: str, vehicle: str, calibration: str, esp: bool, bus: str, s
     report["ecu"].pop("deadline_overruns", None)  # from measured compute time
     report["ecu"].pop("missed_cycles", None)  # a stalled task: the wall clock (issue 17)
     report["ecu"].pop("longest_gap_ms", None)
+    report["ecu"].pop("wall_overruns", None)  # measured compute time (issue 20)
     return {
         "run": [scenario, vehicle, calibration, esp, bus, seed],
         "frames": len(lines),
