@@ -89,7 +89,8 @@ def run_lockstep(cfg: RunConfig, signals: StopSignals | None = None) -> RunResul
             "of a lockstep run",
         )
     signals = signals or StopSignals()
-    writer = open_log(cfg.log_path)
+    # virtual timestamps, headers from the virtual epoch: the same seed, the same bytes
+    writer = open_log(cfg.log_path, lockstep=True, drop_channel=cfg.bus == "virtual")
     error = None
     try:
         with LockstepRig(cfg, bus=cfg.bus, writer=writer) as rig:

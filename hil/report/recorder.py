@@ -140,12 +140,21 @@ def close_log(writer: can.Listener | None) -> str | None:
     return None
 
 
-def open_log(path: Path | None) -> can.Listener | None:
-    """A python-can writer chosen by extension (.log = candump -L, .asc, .blf, .mf4, ...)."""
+def open_log(
+    path: Path | None, *, lockstep: bool = False, drop_channel: bool = False
+) -> can.Listener | None:
+    """A python-can writer chosen by extension (.log = candump -L, .asc, .blf, .mf4, ...).
+    ``lockstep``: no wall-clock time in the file (headers from the virtual epoch,
+    :mod:`~espsim.hil.report.lockstep_log`), so the same seed gives the same bytes;
+    ``drop_channel``: frames written without their channel name (python-can's virtual bus)."""
     if path is None:
         return None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
+        if lockstep:
+            from espsim.hil.report.lockstep_log import lockstep_writer
+
+            return lockstep_writer(path, drop_channel=drop_channel)
         return can.Logger(str(path))
     except NotImplementedError as exc:  # e.g. .mf4 without asammdf
         raise LogFormatError(f"{path}: {exc} (pip install 'espsim[mf4]')") from None
