@@ -24,9 +24,9 @@ FORMATS = ["log", "asc", "blf", "csv", "trc", "txt", "db", "log.gz", "asc.gz", "
 MONITOR_ID = 0x1A8
 
 
-def _run(log: Path, seed: int = 0, bus: str = "inproc") -> bytes:
+def _config(log: Path, seed: int = 0, bus: str = "inproc") -> RunConfig:
     setup = resolve("sine-with-dwell", "sedan")
-    cfg = RunConfig(
+    return RunConfig(
         setup.scenario,
         setup.vehicle,
         setup.calibration,
@@ -35,7 +35,10 @@ def _run(log: Path, seed: int = 0, bus: str = "inproc") -> bytes:
         log_path=log,
         bus=bus,
     )
-    run_lockstep(cfg)
+
+
+def _run(log: Path, seed: int = 0, bus: str = "inproc") -> bytes:
+    run_lockstep(_config(log, seed, bus))
     return log.read_bytes()
 
 
@@ -71,14 +74,7 @@ def test_asc_headers_are_dated_from_the_virtual_epoch(tmp_path: Path) -> None:
 
 
 def test_the_monitor_reports_virtual_time_and_the_report_the_wall_clock(tmp_path: Path) -> None:
-    setup = resolve("sine-with-dwell", "sedan")
-    cfg = RunConfig(
-        setup.scenario,
-        setup.vehicle,
-        setup.calibration,
-        duration_s=DURATION_S,
-        log_path=tmp_path / "run.log",
-    )
+    cfg = _config(tmp_path / "run.log")
     result = run_lockstep(cfg)
     rx = Codec().receiver()
     seen = 0
