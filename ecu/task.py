@@ -13,10 +13,10 @@ In lockstep (:class:`~espsim.hil.loop.lockstep.LockstepRunner` sets
 :attr:`PeriodicTask.virtual_cost_s`) the monitor reports the cycle's cost in virtual time
 instead: the stepped clock stands still while a node computes, so the same seed gives the same
 ``ESP_Monitor`` frames, byte for byte, and only the virtual schedule (never the wall clock)
-counts deadline overruns. The measured
-wall-clock cost still goes to :attr:`PeriodicTask.cycle_times` and the summary (``cycle_ms``,
-``wall_overruns``). Compute times are kept in a fixed-size histogram (:class:`CycleTimes`): a
-run of any length holds the same few kilobytes.
+counts deadline overruns. The measured wall-clock cost still goes to
+:attr:`PeriodicTask.cycle_times` and the summary (``cycle_ms``, ``wall_overruns``). Compute
+times are kept in a fixed-size histogram (:class:`CycleTimes`): a run of any length holds the
+same few kilobytes.
 
 Shared by espsim's ECU node (:class:`espsim.ecu.node.EcuNode`) and the FMU ECU node
 (:class:`espsim.hil.fmi.node.FmuEcuNode`): a subclass implements :meth:`PeriodicTask.run_cycle`
@@ -49,7 +49,8 @@ first bin."""
 HISTOGRAM_MAX_S = 10.0
 """Compute times from here up share the last bin (their exact maximum is still kept)."""
 HISTOGRAM_STEP = 0.01
-"""Relative bin width: a percentile is within 1 % of the exact nearest-rank value."""
+"""Relative bin width (1 %): a percentile is within half of it (0.5 %) of the exact
+nearest-rank value."""
 _BIN_LOG = math.log1p(HISTOGRAM_STEP)
 HISTOGRAM_BINS = int(math.log(HISTOGRAM_MAX_S / HISTOGRAM_MIN_S) / _BIN_LOG) + 2
 

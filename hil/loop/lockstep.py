@@ -17,7 +17,8 @@ cycle and traversed every object made since the run started and still alive: the
 queued frames, some 55 000 ``can.Message`` objects and their tuples by then (measured: 97 ms
 at t = 71.5 s pure Python, 149–320 ms at 69.6–73.9 s compiled, on a loaded machine; where it
 falls moves with anything that allocates). Collected every second, the young generations never
-hold more than a second's objects (0.3–0.5 ms a pass), and no pass falls inside a node's poll.
+hold more than a second's objects (0.3–0.5 ms a pass), and no pass falls inside a node's poll;
+a full collection every :data:`GC_FULL_EVERY_TICKS` frees what outlived a young pass.
 (``gc.freeze()``, which the runner used to call once and never undo, is gone: nothing is
 frozen.)
 """
@@ -40,8 +41,11 @@ _channels = itertools.count()
 GC_EVERY_TICKS = 1000
 """Ticks between two collections of the young generations (``gc.collect(1)``) while a lockstep
 loop runs (1 s of simulated time at 1 ms): the interpreter's own collector is off meanwhile and
-on again afterwards. The old generation is not collected during a run (the loop makes no
-cyclic garbage: each pass of a 90 s run collected 0 objects)."""
+on again afterwards. (The loop makes no cyclic garbage: the passes of a 30 s run collected 0
+objects.)"""
+GC_FULL_EVERY_TICKS = 600 * GC_EVERY_TICKS
+"""Ticks between two full collections (``gc.collect(2)``, 10 min simulated, instead of a young
+one): garbage that outlived a young pass is freed in a long run too."""
 LOCKSTEP_CYCLE_COST_S = 0.0
 """The compute time (s) an ECU task reports per cycle in lockstep: virtual time, which stands
 still while a node computes."""
@@ -101,6 +105,9 @@ class LockstepRunner:
         self._started = False
         self._ticks = 0
         """Ticks run so far (over every call of :meth:`run`): when to collect."""
+        self.gc_every_ticks = GC_EVERY_TICKS
+        self.gc_full_every_ticks = GC_FULL_EVERY_TICKS
+        """A multiple of :attr:`gc_every_ticks`."""
 
     def run(
         self,
@@ -127,8 +134,8 @@ class LockstepRunner:
                 if on_tick is not None:
                     on_tick(now)
                 self._ticks += 1
-                if self._ticks % GC_EVERY_TICKS == 0:
-                    gc.collect(1)  # between two ticks, never inside a node's poll
+                if self._ticks % self.gc_every_ticks == 0:  # between ticks, not inside a poll
+                    gc.collect(2 if self._ticks % self.gc_full_every_ticks == 0 else 1)
                 if until is not None and until(now):
                     break
         finally:

@@ -326,6 +326,14 @@ def test_the_lockstep_loop_owns_the_collector_while_it_runs() -> None:
     assert inside == []  # never inside a node's poll (the t = 75.7 s cycle, issue 20)
     half = GC_EVERY_TICKS // 2  # each call: one poll at its start time, then its ticks
     assert passes == [(1, 1 + half + 1 + half)]  # after GC_EVERY_TICKS ticks, between two
+    passes.clear()
+    runner.gc_every_ticks, runner.gc_full_every_ticks = 10, 30
+    gc.callbacks.append(on_gc)
+    try:
+        runner.run(0.06)  # ticks 1001..1060: young passes at 1010, 1020, ..., full at 1020, 1050
+    finally:
+        gc.callbacks.remove(on_gc)
+    assert [g for g, _ in passes] == [1, 2, 1, 1, 2, 1]
     gc.disable()
     try:  # a collector that was off stays off
         runner.run(0.005)
