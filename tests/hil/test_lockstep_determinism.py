@@ -18,13 +18,16 @@ from espsim.hil.loop.lockstep import LOCKSTEP_CYCLE_COST_S, LockstepRunner, virt
 from espsim.hil.loop.rig import resolve
 from espsim.hil.loop.run import RunConfig, run_lockstep
 from espsim.hil.report.metrics import metrics
+from espsim.hil.testing.faults import Drop, Fault, Noise
 
 DURATION_S = 0.5  # ESP_Monitor every 100 ms: five frames or more
 FORMATS = ["log", "asc", "blf", "csv", "trc", "txt", "db", "log.gz", "asc.gz", "blf.gz", "mf4"]
 MONITOR_ID = 0x1A8
 
 
-def _config(log: Path, seed: int = 0, bus: str = "inproc") -> RunConfig:
+def _config(
+    log: Path, seed: int = 0, bus: str = "inproc", faults: tuple[Fault, ...] = ()
+) -> RunConfig:
     setup = resolve("sine-with-dwell", "sedan")
     return RunConfig(
         setup.scenario,
@@ -34,11 +37,12 @@ def _config(log: Path, seed: int = 0, bus: str = "inproc") -> RunConfig:
         duration_s=DURATION_S,
         log_path=log,
         bus=bus,
+        faults=faults,
     )
 
 
-def _run(log: Path, seed: int = 0, bus: str = "inproc") -> bytes:
-    run_lockstep(_config(log, seed, bus))
+def _run(log: Path, seed: int = 0, bus: str = "inproc", faults: tuple[Fault, ...] = ()) -> bytes:
+    run_lockstep(_config(log, seed, bus, faults))
     return log.read_bytes()
 
 
@@ -64,6 +68,17 @@ def test_runs_on_the_virtual_bus_give_the_same_log(tmp_path: Path) -> None:
     first = _run(tmp_path / "a.log", bus="virtual")
     assert first == _run(tmp_path / "b.log", bus="virtual")
     assert first == _run(tmp_path / "c.log", bus="inproc")
+
+
+@pytest.mark.parametrize("bus", ["inproc", "virtual"])
+def test_runs_with_faults_through_the_gateway_give_the_same_log(tmp_path: Path, bus: str) -> None:
+    faults = (
+        Noise(message="IMU_YawRateAccel", signal="IMU_YawRate", std=0.5, start_s=0.1),
+        Drop(message="WSS_WheelSpeeds", start_s=0.2, duration_s=0.1),
+    )
+    first = _run(tmp_path / "a.asc", bus=bus, faults=faults)
+    assert first == _run(tmp_path / "b.asc", bus=bus, faults=faults)
+    assert first != _run(tmp_path / "c.asc", bus=bus)
 
 
 def test_asc_headers_are_dated_from_the_virtual_epoch(tmp_path: Path) -> None:
