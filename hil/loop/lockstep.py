@@ -7,20 +7,19 @@ deterministic: the same inputs and seeds give the same frames. An ECU task among
 (:data:`LOCKSTEP_CYCLE_COST_S`), so its ``ESP_Monitor`` frames are the same in every run too;
 what a cycle took on the wall clock goes to its summary only.
 
-The cyclic garbage collector is the runner's own while it runs: it is off, and the runner
-collects the young generations itself between two ticks, every :data:`GC_EVERY_TICKS`. With
-the interpreter's collector on, a run had one long cycle at the same simulated time in every
-run (issue 20: t = 75.7 s of the sine with dwell, 11–22 ms, counted as a deadline overrun):
-the first collection of the middle generation after the start, about 70 s in (each young
-collection came every 10 000 allocations, the middle one every 10th), ran inside the ECU's
-cycle and traversed every object made since the run started and still alive: the recorder's
-queued frames, some 55 000 ``can.Message`` objects and their tuples by then (measured: 97 ms
-at t = 71.5 s pure Python, 149–320 ms at 69.6–73.9 s compiled, on a loaded machine; where it
-falls moves with anything that allocates). Collected every second, the young generations never
-hold more than a second's objects (0.3–0.5 ms a pass), and no pass falls inside a node's poll;
-a full collection every :data:`GC_FULL_EVERY_TICKS` frees what outlived a young pass.
-(``gc.freeze()``, which the runner used to call once and never undo, is gone: nothing is
-frozen.)
+A lockstep run had one long cycle at the same simulated time in every run (issue 20:
+t = 75.7 s of the sine with dwell, 11–22 ms, counted as a deadline overrun): with the young
+threshold at :data:`YOUNG_COLLECTION_THRESHOLD` the interpreter first collected the middle
+generation about 70 s into a run, inside whichever node allocated then (the ECU's cycle), and
+that pass traversed every object made since the start and still alive: the recorder's queued
+frames, some 55 000 ``can.Message`` objects and their tuples by then (measured: 97 ms at
+t = 71.5 s pure Python, 149–320 ms at 69.6–73.9 s compiled, on a loaded machine; where it falls
+moves with anything that allocates). The runner now collects the young and middle generations
+itself every :data:`GC_EVERY_TICKS`, between two ticks (0.3–0.5 ms a pass), so the
+interpreter's own passes never find more than a second's objects. (Turning the collector off
+for the run instead, with the passes only between ticks, made two full quick-suite runs die of
+a segmentation fault inside a later collection, cause not found; ``gc.freeze()`` is kept as it
+was.)
 """
 
 from __future__ import annotations
@@ -38,14 +37,14 @@ from espsim.ecu.task import PeriodicTask
 from espsim.hil.loop.clock import SteppedClock
 
 _channels = itertools.count()
+YOUNG_COLLECTION_THRESHOLD = 10_000
+"""Allocations between two young-generation collections while a lockstep loop runs (the
+interpreter's default is 700); the old threshold is restored afterwards."""
 GC_EVERY_TICKS = 1000
-"""Ticks between two collections of the young generations (``gc.collect(1)``) while a lockstep
-loop runs (1 s of simulated time at 1 ms): the interpreter's own collector is off meanwhile and
-on again afterwards. (The loop makes no cyclic garbage: the passes of a 30 s run collected 0
-objects.)"""
-GC_FULL_EVERY_TICKS = 600 * GC_EVERY_TICKS
-"""Ticks between two full collections (``gc.collect(2)``, 10 min simulated, instead of a young
-one): garbage that outlived a young pass is freed in a long run too."""
+"""Ticks between two collections of the young and middle generations (``gc.collect(1)``) that
+the runner makes itself, between two ticks (1 s of simulated time at 1 ms): the middle
+generation never holds more than a second's objects, so the interpreter's own passes stay
+short."""
 LOCKSTEP_CYCLE_COST_S = 0.0
 """The compute time (s) an ECU task reports per cycle in lockstep: virtual time, which stands
 still while a node computes."""
@@ -106,8 +105,6 @@ class LockstepRunner:
         self._ticks = 0
         """Ticks run so far (over every call of :meth:`run`): when to collect."""
         self.gc_every_ticks = GC_EVERY_TICKS
-        self.gc_full_every_ticks = GC_FULL_EVERY_TICKS
-        """A multiple of :attr:`gc_every_ticks`."""
 
     def run(
         self,
@@ -118,12 +115,15 @@ class LockstepRunner:
         """Run ``duration_s`` simulated seconds (or until ``until(now)``); returns the end time."""
         clock = self.clock
         ticks = round(duration_s / clock.tick_s)
-        if not self._started:  # once: what was made before the clock starts, to the old generation
-            gc.collect(1)
+        if not self._started:  # once: a test that runs 1 ms at a time must not collect each time
+            gc.collect()
+            gc.freeze()  # the collector then skips everything made before the run
             self._started = True
         now = clock.now()
-        enabled = gc.isenabled()
-        gc.disable()
+        threshold = gc.get_threshold()
+        # the loop makes and drops small tuples by the million: the interpreter's young
+        # collections every YOUNG_COLLECTION_THRESHOLD allocations instead of 700
+        gc.set_threshold(max(threshold[0], YOUNG_COLLECTION_THRESHOLD), *threshold[1:])
         try:
             for node in self.nodes:
                 node.poll(now)
@@ -135,10 +135,9 @@ class LockstepRunner:
                     on_tick(now)
                 self._ticks += 1
                 if self._ticks % self.gc_every_ticks == 0:  # between ticks, not inside a poll
-                    gc.collect(2 if self._ticks % self.gc_full_every_ticks == 0 else 1)
+                    gc.collect(1)
                 if until is not None and until(now):
                     break
         finally:
-            if enabled:
-                gc.enable()
+            gc.set_threshold(*threshold)
         return now

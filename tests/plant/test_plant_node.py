@@ -282,61 +282,37 @@ def test_the_ecu_takes_the_master_cylinder_pressure_and_controls_only_what_it_br
         assert out.targets_bar == (0.0,) * 4
 
 
-def test_the_lockstep_loop_owns_the_collector_while_it_runs() -> None:
-    """Off during a run (the runner collects the young generations between ticks, every
-    GC_EVERY_TICKS), on again afterwards; nothing is left frozen."""
+def test_the_lockstep_loop_collects_between_ticks_and_restores_the_threshold() -> None:
+    """The runner's own young+middle pass every GC_EVERY_TICKS, between two ticks (so the
+    interpreter's passes stay short: the t = 75.7 s cycle, issue 20); the threshold restored."""
     import gc
 
-    from espsim.hil.loop.lockstep import GC_EVERY_TICKS
+    from espsim.hil.loop.lockstep import GC_EVERY_TICKS, YOUNG_COLLECTION_THRESHOLD
 
-    seen: list[bool] = []
+    seen: list[int] = []
     passes: list[tuple[int, int]] = []
-    inside: list[int] = []
-    kept: list[dict[str, int]] = []  # what a recorder keeps: objects the collector traverses
     polling = False
 
     class Probe:
         def poll(self, now: float) -> None:
             nonlocal polling
             polling = True
-            seen.append(gc.isenabled())
-            kept.extend({"k": k} for k in range(30))  # 30 000 in 1000 ticks: passes due
+            seen.append(gc.get_threshold()[0])
             polling = False
 
     def on_gc(phase: str, info: dict[str, int]) -> None:
-        if phase != "start":
-            return
-        if polling:
-            inside.append(info["generation"])
-        if not gc.isenabled():  # not the interpreter's own passes
+        if phase == "start" and not polling and info["generation"] == 1:
             passes.append((info["generation"], len(seen)))
 
-    assert gc.isenabled()
-    frozen = gc.get_freeze_count()
+    before = gc.get_threshold()
     runner = LockstepRunner([Probe()])
+    runner.run(0.001)  # the first call's full collection, before the clock starts
     gc.callbacks.append(on_gc)
     try:
-        runner.run(0.5 * GC_EVERY_TICKS * 0.001)
-        runner.run(0.5 * GC_EVERY_TICKS * 0.001)  # the count goes on across calls
+        runner.run(GC_EVERY_TICKS * 0.001)
     finally:
         gc.callbacks.remove(on_gc)
-    assert gc.isenabled()
-    assert gc.get_freeze_count() == frozen
-    assert seen and not any(seen)
-    assert inside == []  # never inside a node's poll (the t = 75.7 s cycle, issue 20)
-    half = GC_EVERY_TICKS // 2  # each call: one poll at its start time, then its ticks
-    assert passes == [(1, 1 + half + 1 + half)]  # after GC_EVERY_TICKS ticks, between two
-    passes.clear()
-    runner.gc_every_ticks, runner.gc_full_every_ticks = 10, 30
-    gc.callbacks.append(on_gc)
-    try:
-        runner.run(0.06)  # ticks 1001..1060: young passes at 1010, 1020, ..., full at 1020, 1050
-    finally:
-        gc.callbacks.remove(on_gc)
-    assert [g for g, _ in passes] == [1, 2, 1, 1, 2, 1]
-    gc.disable()
-    try:  # a collector that was off stays off
-        runner.run(0.005)
-        assert not gc.isenabled()
-    finally:
-        gc.enable()
+    assert gc.get_threshold() == before
+    assert seen and all(t == max(before[0], YOUNG_COLLECTION_THRESHOLD) for t in seen)
+    # ticks 2..1001: the runner's pass after tick 1000, with 1 + 1 + 1 + 999 polls seen
+    assert (1, 1002) in passes
