@@ -14,6 +14,7 @@ from espsim.dbc.limits import (
     MAX_TRACE_DURATION_S,
     MIN_RUN_DURATION_S,
 )
+from espsim.ecu.task import CycleTimes
 from espsim.hil.loop.interrupt import RunInterrupted, StopSignals
 from espsim.hil.loop.rig import LockstepRig, Setup
 from espsim.hil.report.recorder import close_log, open_log
@@ -76,8 +77,8 @@ class RunResult:
     evaluation: dict[str, Any] = field(default_factory=dict)
     bus: dict[str, Any] | None = None
     """The bus server's counts (process runs on the built-in server)."""
-    ecu_cycle_times_s: list[float] = field(default_factory=list)
-    """Every ECU cycle's compute time (lockstep runs)."""
+    ecu_cycle_times: CycleTimes | None = None
+    """The ECU cycles' measured compute times (lockstep runs; bounded, a histogram)."""
     interrupted: str | None = None
     """The signal that stopped the run early (``SIGTERM``, ...), None if none did."""
     error: str | None = None
@@ -126,7 +127,8 @@ def run_lockstep(cfg: RunConfig, signals: StopSignals | None = None) -> RunResul
 
         return run_streaming(cfg, signals)
     signals = signals or StopSignals()
-    writer = open_log(cfg.log_path)
+    # virtual timestamps, headers from the virtual epoch: the same seed, the same bytes
+    writer = open_log(cfg.log_path, lockstep=True, drop_channel=cfg.bus == "virtual")
     error = None
     try:
         with LockstepRig(cfg, bus=cfg.bus, writer=writer, **_fault_rules(cfg)) as rig:
@@ -154,7 +156,7 @@ def run_lockstep(cfg: RunConfig, signals: StopSignals | None = None) -> RunResul
         rig.ecu.summary(),
         wall,
         rig.sim.t,
-        ecu_cycle_times_s=list(rig.ecu.cycle_times_s),
+        ecu_cycle_times=rig.ecu.cycle_times,
         interrupted=signals.name,
         error=None if error is None else f"{cfg.log_path}: {error}",
     )

@@ -70,7 +70,7 @@ def run_streaming(cfg: RunConfig, signals: StopSignals | None = None) -> RunResu
         events += [(planned.start_s, 1, planned), (end_s, 2, planned)]
     events.append((cfg.duration, 3, None))
     events.sort(key=lambda e: (e[0], e[1]))
-    writer = open_log(cfg.log_path)
+    writer = open_log(cfg.log_path, lockstep=True, drop_channel=cfg.bus == "virtual")
     error = None
     wall = 0.0
     try:
@@ -111,6 +111,7 @@ def run_streaming(cfg: RunConfig, signals: StopSignals | None = None) -> RunResu
             error = recorder.write_error
             trace.dtcs_end = _dtcs(rig)
             plant, ecu, simulated = rig.plant.summary(), rig.ecu.summary(), rig.sim.t
+            cycle_times = rig.ecu.cycle_times
     finally:
         error = close_log(writer) if error is None else error
     result = RunResult(
@@ -123,6 +124,7 @@ def run_streaming(cfg: RunConfig, signals: StopSignals | None = None) -> RunResu
         simulated,
         interrupted=signals.name,
         error=None if error is None else f"{cfg.log_path}: {error}",
+        ecu_cycle_times=cycle_times,
     )
     result.evaluation = evaluate(cfg, result)
     return result

@@ -235,3 +235,28 @@ def test_the_side_slip_error_counts_only_where_the_car_moves() -> None:
     stats = trace.epochs[0]
     assert stats[2, 0] == 2 and stats[2, 2] == pytest.approx(51.0)
     assert stats[0, 0] == 4 and stats[0, 2] == pytest.approx(1.0)
+
+
+def test_a_soak_with_faults_gives_the_same_log_to_the_byte(tmp_path: Path) -> None:
+    """The streaming runner writes its log as run_lockstep does (no wall clock in it), and the
+    seeded faults land at the same frames: the same seed gives the same bytes."""
+    from espsim.hil.loop.run import RunConfig, run_lockstep
+
+    scenario = load_scenario(_short_soak(tmp_path))
+
+    def run(name: str, seed: int = 1) -> bytes:
+        log = tmp_path / name / "soak.asc"
+        cfg = RunConfig(
+            scenario,
+            load_vehicle("sedan"),
+            load_calibration("sedan"),
+            seed=seed,
+            duration_s=50.0,  # the first fault at 33-39 s
+            log_path=log,
+        )
+        assert run_lockstep(cfg).evaluation["faults_injected"] >= 1
+        return log.read_bytes()
+
+    first = run("a")
+    assert first == run("b")
+    assert first != run("c", seed=2)

@@ -282,18 +282,37 @@ def test_the_ecu_takes_the_master_cylinder_pressure_and_controls_only_what_it_br
         assert out.targets_bar == (0.0,) * 4
 
 
-def test_the_lockstep_loop_restores_the_collector_threshold() -> None:
+def test_the_lockstep_loop_collects_between_ticks_and_restores_the_threshold() -> None:
+    """The runner's own young+middle pass every GC_EVERY_TICKS, between two ticks (so the
+    interpreter's passes stay short: the t = 75.7 s cycle, issue 20); the threshold restored."""
     import gc
 
-    from espsim.hil.loop.lockstep import YOUNG_COLLECTION_THRESHOLD
+    from espsim.hil.loop.lockstep import GC_EVERY_TICKS, YOUNG_COLLECTION_THRESHOLD
 
     seen: list[int] = []
+    passes: list[tuple[int, int]] = []
+    polling = False
 
     class Probe:
         def poll(self, now: float) -> None:
+            nonlocal polling
+            polling = True
             seen.append(gc.get_threshold()[0])
+            polling = False
+
+    def on_gc(phase: str, info: dict[str, int]) -> None:
+        if phase == "start" and not polling and info["generation"] == 1:
+            passes.append((info["generation"], len(seen)))
 
     before = gc.get_threshold()
-    LockstepRunner([Probe()]).run(0.005)
+    runner = LockstepRunner([Probe()])
+    runner.run(0.001)  # the first call's full collection, before the clock starts
+    gc.callbacks.append(on_gc)
+    try:
+        runner.run(GC_EVERY_TICKS * 0.001)
+    finally:
+        gc.callbacks.remove(on_gc)
     assert gc.get_threshold() == before
     assert seen and all(t == max(before[0], YOUNG_COLLECTION_THRESHOLD) for t in seen)
+    # ticks 2..1001: the runner's pass after tick 1000, with 1 + 1 + 1 + 999 polls seen
+    assert (1, 1002) in passes
