@@ -1,5 +1,6 @@
 """The results table of a campaign: one CSV row per run, written and flushed as each run
-completes, read back to resume; a Parquet copy at the end when pyarrow is installed.
+completes, read back to resume; a Parquet copy when the command ends (interrupted too)
+when pyarrow is installed.
 
 The columns are ``run_id``, ``index``, ``seed``, the parameters, ``verdict``, ``error``,
 ``wall_s``, ``worker`` and the metrics (``m.<name>``). A row with a metric not seen before

@@ -124,7 +124,8 @@ def run_and_report(
         complete = outcome.interrupted is None and outcome.lost is None
         if complete:
             writer.sort()
-    parquet = write_parquet(outcome.rows, out / PARQUET_NAME) if complete else None
+    # the Parquet copy mirrors the CSV whenever the command ends (interrupted too)
+    parquet = write_parquet(outcome.rows, out / PARQUET_NAME) if outcome.rows else None
     plots = make_plots(outcome.rows, out, plot) if complete and not args.no_plot else []
     summary = summarise(
         campaign.name,

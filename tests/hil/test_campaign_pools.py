@@ -56,6 +56,9 @@ def test_sigint_stops_the_campaign_and_the_same_command_resumes(tmp_path: Path) 
     assert code == 130, err
     assert "interrupted by SIGINT; rerun the same command to resume" in err
     assert 2 <= len(first) < len(runs)
+    pq = pytest.importorskip("pyarrow.parquet")
+    copied = pq.read_table(out / "results.parquet").column("run_id").to_pylist()
+    assert sorted(copied) == sorted(str(r["run_id"]) for r in first)  # the rows so far too
     again = start_campaign(path, out, "again", "--workers", "2", "--json")
     assert finish(again) == 0, (out / "again.err").read_text()
     summary = json.loads((out / "again.out").read_text())
