@@ -12,7 +12,7 @@ from __future__ import annotations
 import contextlib
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -66,6 +66,26 @@ class StopSignals:
             yield
         finally:
             self._armed = False
+
+    @contextlib.contextmanager
+    def polled(self) -> Iterator[Callable[[], None]]:
+        """Inside this block (within :meth:`armed`) a stop signal is only noted; the block
+        calls the check it gets, which raises :class:`RunInterrupted` once one came, where
+        that is safe. An exception raised from the handler can land between a library's lock
+        acquire and its ``try`` (subprocess's ``Popen.poll`` and its waitpid lock): the lock
+        stays held and the teardown's ``wait`` hangs (seen once in CI: no output for 60 s
+        after SIGTERM)."""
+        was = self._armed
+        self._armed = False
+        try:
+            yield self.check
+        finally:
+            self._armed = was
+
+    def check(self) -> None:
+        """Raise :class:`RunInterrupted` if a stop signal came."""
+        if self.signum is not None:
+            raise RunInterrupted(self.signum)
 
     @contextlib.contextmanager
     def installed(self) -> Iterator[StopSignals]:

@@ -22,6 +22,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
@@ -268,7 +269,8 @@ def run_processes(
                         ecu.wait_line("espsim ecu ready")
                     start = time.monotonic()
                     rss.pids.update((c.name, c.proc.pid) for c in children)
-                    _supervise(cfg, children, plant, recorder, rss)
+                    with signals.polled() as stop:  # checked between polls, not inside one
+                        _supervise(cfg, children, plant, recorder, rss, stop)
                 wall = time.monotonic() - start
                 if ecu is not None:  # the ECU stops first, while the car is still on the bus
                     code = ecu.stop()
@@ -337,6 +339,7 @@ def _supervise(
     plant: Child,
     recorder: Recorder | None,
     rss: RssWatch | None = None,
+    stop: Callable[[], None] | None = None,
 ) -> None:
     """Until the plant says it is done; a child that dies, a plant that does not finish in
     time or a recorder that cannot write the log any more is an error. ``rss`` samples every
@@ -347,6 +350,8 @@ def _supervise(
     if rss is not None:
         rss.sample(first=True)
     while not done.is_set():
+        if stop is not None:
+            stop()  # a stop signal: RunInterrupted here, never inside poll()
         if rss is not None and time.monotonic() >= next_sample:
             rss.sample()
             next_sample += RSS_EVERY_S
