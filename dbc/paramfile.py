@@ -37,6 +37,16 @@ Check = Callable[[Any], "str | None"]
 _REQUIRED: Any = dataclasses.MISSING
 
 
+def number_or_text(text: str) -> int | float | str:
+    """``text`` as a whole number, else a number, else itself (a fault field, a CSV cell)."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 def param(
     check: Check | None = None, unit: str = "", doc: str = "", default: Any = _REQUIRED
 ) -> Any:

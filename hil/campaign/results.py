@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TextIO
 
 from espsim.dbc.errors import ParameterError
+from espsim.dbc.paramfile import number_or_text
 
 Row = dict[str, object]
 TEXT_COLUMNS = ("run_id", "error", "worker", "verdict")
@@ -55,12 +56,7 @@ def typed(column: str, text: str | None) -> object:
         return None
     if text in ("True", "False"):
         return text == "True"
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
+    return number_or_text(text)
 
 
 def completed_ids(path: Path, *, retry_errors: bool = False) -> set[str]:

@@ -20,7 +20,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from espsim.dbc.paramfile import between, param, positive
+from espsim.dbc.paramfile import between, number_or_text, param, positive
 from espsim.dbc.units import KPH_PER_MPS
 from espsim.hil.scenarios.kind import Maneuver
 from espsim.plant.driver import DriverInput, SpeedHold
@@ -88,18 +88,8 @@ def parse_fault(spec: str, start_s: float, duration_s: float) -> Fault:
         key, sep, text = item.partition("=")
         if not sep:
             raise ValueError(f"{item!r} is not key=value")
-        fields[key] = _number(text)
+        fields[key] = number_or_text(text)
     return make_fault(kind, start_s=start_s, duration_s=duration_s, **fields)
-
-
-def _number(text: str) -> int | float | str:
-    """A fault field's value: a whole number, a number, or the text."""
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
 
 
 def fault_plan(p: SoakParams, duration_s: float, seed: int) -> list[Fault]:
